@@ -27,11 +27,11 @@
       <geom name="secondmc_bone" type="capsule" fromto="0 0.03 0 0.0031509 -0.0254187 0.003258" size="0.009" class="bone"/>
       <geom name="wrap_2ndmcp" type="cylinder" size="0.005 0.005" pos="0.0059 -0.0304 -0.0006" quat="0.5873232 -0.2290417 -0.6604273 0.4079549" class="wrap"/>
       <site name="wrap_2ndmcp_side" pos="0.007541462 -0.03665387 -0.005311129" class="wrapside"/>
-      <site name="FDSI_forearm" pos="-0.005795 0.2751639 -0.018902" class="muscle_pt"/>
+      <site name="FDSI_forearm" pos="-0.005795 0.2751358 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P0" pos="-0.005795 0.02396 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P1" pos="-0.00407 -0.00025 -0.00479" class="muscle_pt"/>
       <site name="FDSI_P2" pos="0.00304 -0.02206 -0.00579" class="muscle_pt"/>
-      <site name="FDPI_forearm" pos="-0.005725 0.2788535 -0.017152" class="muscle_pt"/>
+      <site name="FDPI_forearm" pos="-0.005725 0.278695 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P0" pos="-0.005725 0.02594 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P1" pos="-0.00432 0.00663 -0.00248" class="muscle_pt"/>
       <site name="FDPI_P2" pos="0.0042 -0.02262 -0.00499" class="muscle_pt"/>
@@ -45,7 +45,11 @@
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
+        <geom name="pulley_FDSI_pip" type="cylinder" size="0.008023 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="pulley_FDPI_pip" type="cylinder" size="0.006836 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <site name="wrap_secondpm_side" pos="0.007141593 -0.03954155 0.01299417" class="wrapside"/>
+        <site name="pulley_FDSI_pip_side" pos="0.004521447 -0.0421922 -0.003241869" class="wrapside"/>
+        <site name="pulley_FDPI_pip_side" pos="0.004843995 -0.04209322 -0.002103969" class="wrapside"/>
         <site name="FDSI_P4" pos="0.00427 -0.03367 0.00444" class="muscle_pt"/>
         <site name="FDPI_P4" pos="0.00581 -0.03555 0.00306" class="muscle_pt"/>
         <site name="EDCI_P1" pos="0.00192 -0.01101 0.01021" class="muscle_pt"/>
@@ -57,8 +61,11 @@
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
+          <geom name="pulley_FDPI_dip" type="cylinder" size="0.004976 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
           <site name="wrap_secondmd_side" pos="0.00435201 -0.02340112 0.006184428" class="wrapside"/>
-          <site name="FDSI_P5" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
+          <site name="pulley_FDPI_dip_side" pos="0.001834632 -0.02505449 -0.006612471" class="wrapside"/>
+          <site name="FDSI_P6" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
+          <site name="FDPI_P6" pos="0.0003076792 -0.01286096 -0.00418372" class="muscle_pt"/>
           <site name="EDCI_P4" pos="0.00123 -0.00941 0.00581" class="muscle_pt"/>
           <site name="EDCI_P5" pos="0.0026 -0.01959 0.00363" class="muscle_pt"/>
           <site name="EIP_P5" pos="0.00115 -0.00899 0.00597" class="muscle_pt"/>
@@ -67,7 +74,7 @@
             <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0094079" damping="7.32291e-05" springref="0"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
-            <site name="FDPI_P5" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
+            <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
             <site name="EDCI_P7" pos="0.00025 -0.0037 0.00228" class="muscle_pt"/>
             <site name="EIP_P8" pos="0.00264 -0.01233 0.00266" class="muscle_pt"/>
             <site name="fingertip" pos="0.002175501 -0.01957951 0" size="0.001"/>
@@ -84,7 +91,8 @@
       <site site="FDSI_P2"/>
       <geom geom="wrap_2ndmcp" sidesite="wrap_2ndmcp_side"/>
       <site site="FDSI_P4"/>
-      <site site="FDSI_P5"/>
+      <geom geom="pulley_FDSI_pip" sidesite="pulley_FDSI_pip_side"/>
+      <site site="FDSI_P6"/>
     </spatial>
     <spatial name="FDPI_path" class="muscle_path">
       <site site="FDPI_forearm"/>
@@ -93,7 +101,10 @@
       <site site="FDPI_P2"/>
       <geom geom="wrap_2ndmcp" sidesite="wrap_2ndmcp_side"/>
       <site site="FDPI_P4"/>
-      <site site="FDPI_P5"/>
+      <geom geom="pulley_FDPI_pip" sidesite="pulley_FDPI_pip_side"/>
+      <site site="FDPI_P6"/>
+      <geom geom="pulley_FDPI_dip" sidesite="pulley_FDPI_dip_side"/>
+      <site site="FDPI_P8"/>
     </spatial>
     <spatial name="EDCI_path" class="muscle_path">
       <site site="EDCI_forearm"/>
@@ -120,9 +131,9 @@
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.344653 0.3826641" range="0.8387626 1.296493" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m [MoBL] -->
-    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3522502 0.3954024" range="0.6826606 1.263119" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m [MoBL] -->
-    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m [MoBL] -->
-    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m [MoBL] -->
+    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.3446249 0.3854828" range="0.8384242 1.330435" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m [MoBL] -->
+    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3523238 0.3965326" range="0.6836519 1.278321" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m [MoBL] -->
+    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m [MoBL] -->
+    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m [MoBL] -->
   </actuator>
 </mujoco>

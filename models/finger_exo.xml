@@ -29,13 +29,15 @@
       <inertial pos="0 -0.02 0" mass="0.02" diaginertia="1e-6 1e-6 1e-6"/>
       <geom name="secondmc_bone" type="capsule" fromto="0 0.03 0 0.0031509 -0.0254187 0.003258" size="0.009" class="bone"/>
       <geom name="wrap_2ndmcp" type="cylinder" size="0.005 0.005" pos="0.0059 -0.0304 -0.0006" quat="0.5873232 -0.2290417 -0.6604273 0.4079549" class="wrap"/>
-      <geom name="pulley_proxph" type="cylinder" size="0.01 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFD_pulley_proxph" type="cylinder" size="0.005 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFP_pulley_proxph" type="cylinder" size="0.011 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TE_pulley_proxph" type="cylinder" size="0.012 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
       <site name="wrap_2ndmcp_side" pos="0.007541462 -0.03665387 -0.005311129" class="wrapside"/>
-      <site name="FDSI_forearm" pos="-0.005795 0.2751639 -0.018902" class="muscle_pt"/>
+      <site name="FDSI_forearm" pos="-0.005795 0.2751358 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P0" pos="-0.005795 0.02396 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P1" pos="-0.00407 -0.00025 -0.00479" class="muscle_pt"/>
       <site name="FDSI_P2" pos="0.00304 -0.02206 -0.00579" class="muscle_pt"/>
-      <site name="FDPI_forearm" pos="-0.005725 0.2788535 -0.017152" class="muscle_pt"/>
+      <site name="FDPI_forearm" pos="-0.005725 0.278695 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P0" pos="-0.005725 0.02594 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P1" pos="-0.00432 0.00663 -0.00248" class="muscle_pt"/>
       <site name="FDPI_P2" pos="0.0042 -0.02262 -0.00499" class="muscle_pt"/>
@@ -46,32 +48,41 @@
       <site name="EIP_P1" pos="0.00441 -0.02602 0.01285" class="muscle_pt"/>
       <site name="k3_base" pos="0.003244995 -0.02741554 0.008544405" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
       <site name="k4_base" pos="0.008232525 -0.02761302 0.008836876" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-      <site name="flex_origin" pos="-0.006526392 0.02808558 -0.0175352" class="exo_pt"/>
-      <site name="flex_proxph_in" pos="0.001946091 -0.01843362 -0.009277993" class="exo_pt"/>
-      <site name="ext_origin" pos="-0.007652815 0.03172641 0.004132186" class="exo_pt"/>
-      <site name="ext_proxph_in" pos="0.0008196677 -0.01479279 0.01238939" class="exo_pt"/>
-      <site name="pulley_proxph_side" pos="0.002784185 -0.02592611 0.01740834" class="wrapside"/>
+      <site name="TFD_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
+      <site name="TFD_proxph_in" pos="0.001838301 -0.01888249 -7.001327e-05" class="exo_pt"/>
+      <site name="TFD_pulley_proxph_side" pos="0.003910608 -0.02956694 -0.004259049" class="wrapside"/>
+      <site name="TFP_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
+      <site name="TFP_proxph_in" pos="0.0007792411 -0.01306759 -0.001102164" class="exo_pt"/>
+      <site name="TFP_pulley_proxph_side" pos="0.004217815 -0.03055989 -0.01016834" class="wrapside"/>
+      <site name="TE_origin" pos="-0.007192006 0.03023698 -0.004731744" class="exo_pt"/>
+      <site name="TE_proxph_in" pos="0.0003979268 -0.01143647 0.002665335" class="exo_pt"/>
+      <site name="TE_pulley_proxph_side" pos="0.002732984 -0.02576062 0.01839322" class="wrapside"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
         <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.00148257" springref="0.579449"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
-        <geom name="pulley_midph" type="cylinder" size="0.01 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="pulley_FDSI_pip" type="cylinder" size="0.008023 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="pulley_FDPI_pip" type="cylinder" size="0.006836 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TFD_pulley_midph" type="cylinder" size="0.011 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TE_pulley_midph" type="cylinder" size="0.006 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <site name="wrap_secondpm_side" pos="0.007141593 -0.03954155 0.01299417" class="wrapside"/>
+        <site name="pulley_FDSI_pip_side" pos="0.004521447 -0.0421922 -0.003241869" class="wrapside"/>
+        <site name="pulley_FDPI_pip_side" pos="0.004843995 -0.04209322 -0.002103969" class="wrapside"/>
         <site name="FDSI_P4" pos="0.00427 -0.03367 0.00444" class="muscle_pt"/>
         <site name="FDPI_P4" pos="0.00581 -0.03555 0.00306" class="muscle_pt"/>
         <site name="EDCI_P1" pos="0.00192 -0.01101 0.01021" class="muscle_pt"/>
         <site name="EDCI_P2" pos="0.00771 -0.04191 0.01399" class="muscle_pt"/>
         <site name="EIP_P2" pos="0.00171 -0.01033 0.00947" class="muscle_pt"/>
         <site name="EIP_P3" pos="0.00714 -0.04133 0.01413" class="muscle_pt"/>
-        <site name="pulley_midph_side" pos="0.0113217 -0.04010551 0.02074842" class="wrapside"/>
+        <site name="TFD_pulley_midph_side" pos="0.003712302 -0.04244049 -0.006096416" class="wrapside"/>
+        <site name="TE_pulley_midph_side" pos="0.009962877 -0.04052247 0.0159547" class="wrapside"/>
         <body name="cuff_proxph">
           <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.003" fullinertia="4.392968e-07 2.796976e-08 4.400049e-07 7.748472e-08 -1.375362e-08 7.551591e-08"/>
           <geom type="box" size="0.009 0.01065 0.0015" pos="0.00327209 -0.01906432 0.01301937" class="exo" rgba="0.5 0.5 0.55 0.6"/>
-          <site name="flex_proxph_out" pos="0.002681332 -0.01345021 -0.008769391" class="exo_pt"/>
-          <site name="flex_midph_in" pos="0.002936651 -0.03031051 -0.003802527" class="exo_pt"/>
-          <site name="ext_proxph_out" pos="0.001554909 -0.009809385 0.01289799" class="exo_pt"/>
-          <site name="ext_midph_in" pos="0.008915463 -0.02847588 0.01728984" class="exo_pt"/>
+          <site name="TFD_proxph_out" pos="0.003860902 -0.02096748 0.001693238" class="exo_pt"/>
+          <site name="TFP_proxph_out" pos="0.002926563 -0.01583738 0.0007826395" class="exo_pt"/>
+          <site name="TE_proxph_out" pos="0.003656098 -0.02030552 0.005632762" class="exo_pt"/>
         </body>
         <body name="exo_proxph_link" pos="0.0037585 -0.0206365 0.003663">
           <joint name="exo_prox" type="hinge" axis="0.9975061 -0.03949601 0.05849401" damping="0.0001"/>
@@ -86,21 +97,24 @@
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
-          <geom name="pulley_distph" type="cylinder" size="0.01 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="pulley_FDPI_dip" type="cylinder" size="0.004976 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TFD_pulley_distph" type="cylinder" size="0.011 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TE_pulley_distph" type="cylinder" size="0.004 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
           <site name="wrap_secondmd_side" pos="0.00435201 -0.02340112 0.006184428" class="wrapside"/>
-          <site name="FDSI_P5" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
+          <site name="pulley_FDPI_dip_side" pos="0.001834632 -0.02505449 -0.006612471" class="wrapside"/>
+          <site name="FDSI_P6" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
+          <site name="FDPI_P6" pos="0.0003076792 -0.01286096 -0.00418372" class="muscle_pt"/>
           <site name="EDCI_P4" pos="0.00123 -0.00941 0.00581" class="muscle_pt"/>
           <site name="EDCI_P5" pos="0.0026 -0.01959 0.00363" class="muscle_pt"/>
           <site name="EIP_P5" pos="0.00115 -0.00899 0.00597" class="muscle_pt"/>
           <site name="EIP_P6" pos="0.00294 -0.02043 0.00377" class="muscle_pt"/>
-          <site name="pulley_distph_side" pos="0.005962954 -0.02459578 0.01496765" class="wrapside"/>
+          <site name="TFD_pulley_distph_side" pos="0.0007030459 -0.02518022 -0.01252765" class="wrapside"/>
+          <site name="TE_pulley_distph_side" pos="0.004647977 -0.02474189 0.008093826" class="wrapside"/>
           <body name="cuff_midph">
             <inertial pos="0.0016665 -0.012444 0.00061" mass="0.002" fullinertia="1.034853e-07 2.202784e-09 1.050872e-07 1.381146e-08 -6.770323e-10 5.055499e-09"/>
             <geom type="box" size="0.009 0.006285 0.0015" pos="0.00424826 -0.01165178 0.009718068" class="exo" rgba="0.5 0.5 0.55 0.6"/>
-            <site name="flex_midph_out" pos="-0.001398463 -0.01279712 -0.00996384" class="exo_pt"/>
-            <site name="flex_distph_in" pos="-5.857079e-05 -0.01319099 -0.009581727" class="exo_pt"/>
-            <site name="ext_midph_out" pos="0.004580349 -0.01096249 0.01112853" class="exo_pt"/>
-            <site name="ext_distph_in" pos="0.004074214 -0.0127318 0.01202173" class="exo_pt"/>
+            <site name="TFD_midph_out" pos="0.001122972 -0.01261078 -0.001307488" class="exo_pt"/>
+            <site name="TE_midph_out" pos="0.002210028 -0.01227722 0.002527488" class="exo_pt"/>
           </body>
           <body name="exo_midph_link" pos="0.0016665 -0.012444 0.00061">
             <joint name="exo_mid" type="hinge" axis="0.9603449 0.040998 -0.275784" damping="0.0001"/>
@@ -113,15 +127,15 @@
             <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0094079" damping="7.32291e-05" springref="0"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
-            <site name="FDPI_P5" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
+            <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
             <site name="EDCI_P7" pos="0.00025 -0.0037 0.00228" class="muscle_pt"/>
             <site name="EIP_P8" pos="0.00264 -0.01233 0.00266" class="muscle_pt"/>
             <site name="fingertip" pos="0.002175501 -0.01957951 0" size="0.001"/>
             <body name="cuff_distph">
               <inertial pos="0.001087751 -0.009789755 0" mass="0.002" fullinertia="6.389365e-08 8.526937e-10 6.468167e-08 7.092108e-09 0 0"/>
               <geom type="box" size="0.009 0.004925 0.0015" pos="0.002872362 -0.009591465 0.009328764" class="exo" rgba="0.5 0.5 0.55 0.6"/>
-              <site name="flex_distph_out" pos="-0.0007412142 -0.0121562 -0.01080173" class="exo_pt"/>
-              <site name="ext_distph_out" pos="0.003391571 -0.01169701 0.01080173" class="exo_pt"/>
+              <site name="TFD_distph_out" pos="0.001391197 -0.01594389 -0.00196395" class="exo_pt"/>
+              <site name="TE_distph_out" pos="0.001369591 -0.008903208 0.00196395" class="exo_pt"/>
             </body>
             <body name="exo_distph_link" pos="0.001087751 -0.009789755 0">
               <joint name="exo_dist" type="hinge" axis="0.9789773 0.07690602 -0.1889151" damping="0.0001"/>
@@ -142,7 +156,8 @@
       <site site="FDSI_P2"/>
       <geom geom="wrap_2ndmcp" sidesite="wrap_2ndmcp_side"/>
       <site site="FDSI_P4"/>
-      <site site="FDSI_P5"/>
+      <geom geom="pulley_FDSI_pip" sidesite="pulley_FDSI_pip_side"/>
+      <site site="FDSI_P6"/>
     </spatial>
     <spatial name="FDPI_path" class="muscle_path">
       <site site="FDPI_forearm"/>
@@ -151,7 +166,10 @@
       <site site="FDPI_P2"/>
       <geom geom="wrap_2ndmcp" sidesite="wrap_2ndmcp_side"/>
       <site site="FDPI_P4"/>
-      <site site="FDPI_P5"/>
+      <geom geom="pulley_FDPI_pip" sidesite="pulley_FDPI_pip_side"/>
+      <site site="FDPI_P6"/>
+      <geom geom="pulley_FDPI_dip" sidesite="pulley_FDPI_dip_side"/>
+      <site site="FDPI_P8"/>
     </spatial>
     <spatial name="EDCI_path" class="muscle_path">
       <site site="EDCI_forearm"/>
@@ -176,44 +194,44 @@
       <geom geom="wrap_secondmd" sidesite="wrap_secondmd_side"/>
       <site site="EIP_P8"/>
     </spatial>
-    <spatial name="k1" stiffness="275" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
-    <spatial name="k2" stiffness="325" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
-    <spatial name="k3" stiffness="550" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
-    <spatial name="k4" stiffness="650" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
+    <spatial name="k1" stiffness="275" springlength="0.006" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
+    <spatial name="k2" stiffness="325" springlength="0.006" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
+    <spatial name="k3" stiffness="550" springlength="0.006" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
+    <spatial name="k4" stiffness="650" springlength="0.015" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
     <spatial name="TFD_path" class="exotendon_path">
-      <site site="flex_origin"/>
-      <site site="flex_proxph_in"/>
-      <site site="flex_proxph_out"/>
-      <site site="flex_midph_in"/>
-      <site site="flex_midph_out"/>
-      <site site="flex_distph_in"/>
-      <site site="flex_distph_out"/>
+      <site site="TFD_origin"/>
+      <site site="TFD_proxph_in"/>
+      <geom geom="TFD_pulley_proxph" sidesite="TFD_pulley_proxph_side"/>
+      <site site="TFD_proxph_out"/>
+      <geom geom="TFD_pulley_midph" sidesite="TFD_pulley_midph_side"/>
+      <site site="TFD_midph_out"/>
+      <geom geom="TFD_pulley_distph" sidesite="TFD_pulley_distph_side"/>
+      <site site="TFD_distph_out"/>
     </spatial>
     <spatial name="TFP_path" class="exotendon_path">
-      <site site="flex_origin"/>
-      <site site="flex_proxph_in"/>
-      <site site="flex_proxph_out"/>
+      <site site="TFP_origin"/>
+      <site site="TFP_proxph_in"/>
+      <geom geom="TFP_pulley_proxph" sidesite="TFP_pulley_proxph_side"/>
+      <site site="TFP_proxph_out"/>
     </spatial>
     <spatial name="TE_path" class="exotendon_path">
-      <site site="ext_origin"/>
-      <site site="ext_proxph_in"/>
-      <geom geom="pulley_proxph" sidesite="pulley_proxph_side"/>
-      <site site="ext_proxph_out"/>
-      <site site="ext_midph_in"/>
-      <geom geom="pulley_midph" sidesite="pulley_midph_side"/>
-      <site site="ext_midph_out"/>
-      <site site="ext_distph_in"/>
-      <geom geom="pulley_distph" sidesite="pulley_distph_side"/>
-      <site site="ext_distph_out"/>
+      <site site="TE_origin"/>
+      <site site="TE_proxph_in"/>
+      <geom geom="TE_pulley_proxph" sidesite="TE_pulley_proxph_side"/>
+      <site site="TE_proxph_out"/>
+      <geom geom="TE_pulley_midph" sidesite="TE_pulley_midph_side"/>
+      <site site="TE_midph_out"/>
+      <geom geom="TE_pulley_distph" sidesite="TE_pulley_distph_side"/>
+      <site site="TE_distph_out"/>
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.344653 0.3826641" range="0.8387626 1.296493" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m [MoBL] -->
-    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3522502 0.3954024" range="0.6826606 1.263119" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m [MoBL] -->
-    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m [MoBL] -->
-    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.34" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m [MoBL] -->
-    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.0763287 0.1459926" ctrlrange="0 1"/>
-    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.05347451 0.07896618" ctrlrange="0 1"/>
-    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.131647 0.1949136" ctrlrange="0 1"/>
+    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.3446249 0.3854828" range="0.8384242 1.330435" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m [MoBL] -->
+    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3523238 0.3965326" range="0.6836519 1.278321" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m [MoBL] -->
+    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m [MoBL] -->
+    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m [MoBL] -->
+    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.1024367 0.1585048" ctrlrange="0 1"/>
+    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.06451943 0.09085713" ctrlrange="0 1"/>
+    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.75 1.25 60 1 0.4 1.62 100 1 1" lengthrange="0.1190788 0.1790358" ctrlrange="0 1"/>
   </actuator>
 </mujoco>

@@ -117,8 +117,9 @@ MUSCLE_VMAX = 10.0      # [MoBL] Thelen block vmax = 10 l_opt/s (facts §1.2, fl
 MUSCLE_FVMAX = 1.8      # [MoBL] Thelen block Flen = 1.8 (eccentric force plateau)
 MUSCLE_TAU_ACT_S = 0.015    # [MoBL] Thelen block activation time constant
 MUSCLE_TAU_DEACT_S = 0.050  # [MoBL] Thelen block deactivation time constant
-# [HZ] passive force-length points (l / l_opt, F / F0) used to fit MuJoCo's fpmax.
-HZ_PASSIVE_CURVE = ((1.15, 0.0), (1.25, 0.035), (1.35, 0.12), (1.45, 0.26), (1.55, 0.55))
+# [HZ] passive force-length points (l / l_opt, F / F0) used to fit MuJoCo's fpmax: those within the
+# muscles' operating range over the finger's joint ranges (normalised length <= 1.35, models/README.md).
+HZ_PASSIVE_CURVE = ((1.15, 0.0), (1.25, 0.035), (1.35, 0.12))
 
 
 def mujoco_passive_curve(norm_length: np.ndarray, fpmax: float, lmax: float = MUSCLE_LMAX) -> np.ndarray:
@@ -148,9 +149,20 @@ EXO_LINK_MASS_KG = {"proxph": 0.004, "midph": 0.003, "distph": 0.002}   # [ASSUM
 CUFF_MASS_KG = {"proxph": 0.003, "midph": 0.002, "distph": 0.002}       # [ASSUMED] straps + guides
 EXO_STRAP_DAMPING = 1.0e-4     # [ASSUMED] N m s/rad, soft tissue under the strap
 EXOTENDON_F0_N = 60.0          # [ASSUMED] linear-actuator capacity (paper: forces of ~20 N needed)
-EXOTENDON_OFFSET_M = 0.011     # [ASSUMED] guide height above (TE) / below (TFD, TFP) the bone axis
-EXOTENDON_PULLEY_RADIUS_M = 0.010  # [ASSUMED] dorsal pulleys of TE at each joint
-EXOTENDON_GUIDE_SPAN_M = 0.012     # [ASSUMED] guide distance from each joint along the phalanx
+# Exotendon routing [ASSUMED, sized]: each exotendon runs over a pulley (cylinder) centred on every
+# finger joint it crosses, so its moment arm is the pulley radius (a bowstringing flexor cable, whose
+# moment arm grows with flexion, makes the relaxed finger mechanically unstable). Holding the relaxed
+# finger straight takes mostly MCP extension (stretched flexors, MCP spring reference at 33 deg), so:
+# TFP flexes MCP alone, TFD flexes PIP/DIP with a small MCP pulley, TE extends all three with pulleys
+# that shrink distally. Radii in m, +1 flexion side (palmar), -1 extension side (dorsal).
+EXOTENDON_PULLEYS_M = {
+    "TFD": {"proxph": 0.005, "midph": 0.011, "distph": 0.011},
+    "TFP": {"proxph": 0.011},
+    "TE": {"proxph": 0.012, "midph": 0.006, "distph": 0.004},
+}
+EXOTENDON_SIDE = {"TFD": 1.0, "TFP": 1.0, "TE": -1.0}
+EXOTENDON_GUIDE_HEIGHT_M = 0.002   # [ASSUMED] guides beside the phalanx, 2 mm off the bone axis
+EXOTENDON_GUIDE_CLEARANCE_M = 0.005  # [ASSUMED] guide distance from a pulley's rim along the phalanx
 EXOTENDON_OPERATING_RANGE = (0.75, 1.25)  # [ASSUMED] normalised length over the finger's ROM
 EXOTENDON_TAU_S = 0.010        # [ASSUMED] actuator force rise/fall time constant
 EXOTENDON_VMAX = 100.0         # [ASSUMED] flat force-velocity (paper §3.1: not needed at rehab speeds)

@@ -38,10 +38,12 @@ CMC2_OFFSET = np.array([0.014685, -0.03762, 0.005032])
 PATHS = {
     "FDSI": [("capitate", (0.00889, -0.01366, -0.01387)), ("secondmc", (-0.00407, -0.00025, -0.00479)),
              ("secondmc", (0.00304, -0.02206, -0.00579)), ("wrap", "wrap_2ndmcp"),
-             ("proxph", (0.00427, -0.03367, 0.00444)), ("midph", (0.00228, -0.02088, -0.00029))],
+             ("proxph", (0.00427, -0.03367, 0.00444)), ("wrap", "pulley_FDSI_pip"),
+             ("midph", (0.00228, -0.02088, -0.00029))],
     "FDPI": [("capitate", (0.00896, -0.01168, -0.01212)), ("secondmc", (-0.00432, 0.00663, -0.00248)),
              ("secondmc", (0.0042, -0.02262, -0.00499)), ("wrap", "wrap_2ndmcp"),
-             ("proxph", (0.00581, -0.03555, 0.00306)), ("distph", (0.00046, -0.0046, -0.00301))],
+             ("proxph", (0.00581, -0.03555, 0.00306)), ("wrap", "pulley_FDPI_pip"), ("midph", "A4"),
+             ("wrap", "pulley_FDPI_dip"), ("distph", (0.00046, -0.0046, -0.00301))],
     "EDCI": [("secondmc", (0.00474, -0.02656, 0.01293)), ("proxph", (0.00192, -0.01101, 0.01021)),
              ("proxph", (0.00771, -0.04191, 0.01399)), ("wrap", "wrap_secondpm"),
              ("midph", (0.00123, -0.00941, 0.00581)), ("midph", (0.0026, -0.01959, 0.00363)),
@@ -59,6 +61,22 @@ WRAPS = {
     "wrap_secondpm": ("proxph", 0.004, (0.0075, -0.0407, 0.0061), (0.741939, -1.47393, 0.709651), "dorsal"),
     "wrap_secondmd": ("midph", 0.003, (0.0036, -0.0243, 0.0003), (0.501782, -1.41302, 0.647343), "x"),
 }
+
+
+# Flexor pulleys (not in [HZ]; facts §3.2 flag, Lee et al. 2014): Holzbaur's flexor paths run straight
+# from the proximal to the middle/distal phalanx, so their PIP/DIP moment arms grow from 2.5-3.9 mm to
+# 7-8 mm with flexion (facts §3.2), below Ketchum's 8.3/9.8/6.5 mm (facts §3.1) and, with an active
+# FDSI, steep enough to make the relaxed finger unstable (a negative joint stiffness of -F dr/dq).
+# The annular pulleys hold the tendons at a near-constant moment arm: modelled as cylinders on the
+# joint axes, radius = Ketchum's moment arm capped 0.5 mm inside Holzbaur's adjacent path point (a
+# wrap needs both neighbours outside the cylinder). FDPI gets a middle-phalanx via point (A4 pulley,
+# mid-segment, 5 mm palmar [ASSUMED]) between its PIP and DIP pulleys.
+FLEXOR_PULLEYS = {   # name: (segment whose proximal joint it sits on, Ketchum radius m)
+    "pulley_FDSI_pip": ("midph", 0.0083),
+    "pulley_FDPI_pip": ("midph", 0.0098),
+    "pulley_FDPI_dip": ("distph", 0.0065),
+}
+A4_DEPTH_M = 0.005
 
 
 def _v(x) -> str:
@@ -147,16 +165,35 @@ class Fitted:
     length_range_m: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
-def _path_points(muscle: str) -> list[tuple[str, np.ndarray | str]]:
+def _path_points(muscle: str, geo: Geometry) -> list[tuple[str, np.ndarray | str]]:
     points = []
     for body, point in PATHS[muscle]:
         if body == "capitate":
             points.append(("secondmc", np.array(point) - CMC2_OFFSET))
         elif body == "wrap":
             points.append(("wrap", point))
+        elif point == "A4":
+            points.append((body, 0.5 * geo.length[body] * geo.long_axis[body] - A4_DEPTH_M * geo.dorsal[body]))
         else:
             points.append((body, np.array(point)))
     return points
+
+
+def _flexor_pulley_radius(name: str, geo: Geometry) -> float:
+    """Ketchum's moment arm, capped 0.5 mm inside the nearest Holzbaur path point beside the pulley."""
+    seg, ketchum = FLEXOR_PULLEYS[name]
+    parent = {"midph": "proxph", "distph": "midph"}[seg]
+    centre_in_parent = geo.joint_pos[seg]
+    axis = geo.axis[seg]
+    limits = []
+    for muscle in PATHS:
+        pts = _path_points(muscle, geo)
+        for k, (body, point) in enumerate(pts):
+            if body == "wrap" and point == name:
+                for nb_body, nb_point in (pts[k - 1], pts[k + 1]):
+                    rel = nb_point - centre_in_parent if nb_body == parent else nb_point
+                    limits.append(np.linalg.norm(rel - (rel @ axis) * axis))
+    return float(min(ketchum, min(limits) - 0.0005))
 
 
 def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzbaur") -> str:
@@ -184,9 +221,18 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
             side_pos = np.array(pos) + sign * (radius + 0.003) * rmat[:, 0]
         sites[body].append(f'<site name="{name}_side" pos="{_v(side_pos)}" class="wrapside"/>')
 
+    for name, (seg, _) in FLEXOR_PULLEYS.items():
+        parent = {"midph": "proxph", "distph": "midph"}[seg]
+        radius = _flexor_pulley_radius(name, geo)
+        centre = geo.joint_pos[seg]
+        wrap_geoms[parent].append(
+            f'<geom name="{name}" type="cylinder" size="{radius:.4g} 0.004" pos="{_v(centre)}" '
+            f'quat="{_v(_quat_z_to(geo.axis[seg]))}" class="wrap"/>')
+        sites[parent].append(f'<site name="{name}_side" pos="{_v(centre - (radius + 0.003) * geo.dorsal[seg])}" class="wrapside"/>')
+
     # Muscles: forearm origin + [HZ] path
     for spec in A.MUSCLES:
-        points = _path_points(spec.name)
+        points = _path_points(spec.name, geo)
         first = points[0][1]
         distance = fitted.forearm_distance_m.get(spec.name, 0.0)
         origin = first + np.array([0.0, distance, 0.0])          # proximal = +y in the secondmc frame
@@ -321,46 +367,49 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
              n_child)
         site(exo_sites[child], f"{name}_socket", (misalignment_m + A.SPRING_POST_M) * n_child - strap[child],
              n_child)
+    # Rest lengths at the nominal pose (all joints 0), written out: MuJoCo's default (-1) would take
+    # them at the joints' spring references (MCP at 33 deg), which would preload the springs.
+    rest = {"k3": A.SPRING_POST_M, "k2": A.SPRING_POST_M, "k1": A.SPRING_POST_M,
+            "k4": A.K4_AXIAL_M}
     for name in ("k1", "k2", "k3", "k4"):
         start = springs[name][0] if name in springs else "k4_base"
-        tendons.append(f'<spatial name="{name}" stiffness="{A.HEALTHY_SPRINGS_N_PER_M[name]:g}" class="spring">'
+        tendons.append(f'<spatial name="{name}" stiffness="{A.HEALTHY_SPRINGS_N_PER_M[name]:g}" '
+                       f'springlength="{rest[name]:.7g}" class="spring">'
                        f'<site site="{start}"/><site site="{name}_socket"/></spatial>')
 
-    # Exotendon guides (on the cuffs, rigid with the phalanges) and TE pulleys at each joint. Each joint
-    # is crossed between a guide GUIDE_SPAN before it and one GUIDE_SPAN after it, both at the guide
-    # height measured in the distal segment's frame (frames are parallel at q = 0).
-    h, g = A.EXOTENDON_OFFSET_M, A.EXOTENDON_GUIDE_SPAN_M
+    # Exotendons: origin on the base (the actuators), then over each crossed joint's pulley between a guide
+    # before and a guide after it: ``radius + GUIDE_CLEARANCE`` from the joint, or the middle of a
+    # phalanx that lies between two crossed joints (one guide serves both). Positions are measured in
+    # the distal segment's frame (frames are parallel at q = 0).
+    h = A.EXOTENDON_GUIDE_HEIGHT_M
+    clearance = A.EXOTENDON_GUIDE_CLEARANCE_M
     parent_of = {"proxph": "secondmc", "midph": "proxph", "distph": "midph"}
-    for sign, prefix in ((-1.0, "flex"), (1.0, "ext")):
-        sites["secondmc"].append(f'<site name="{prefix}_origin" pos="{_v(o_mcp - 0.06 * u1 + sign * h * n1)}" class="exo_pt"/>')
-        for seg in SEGMENTS:
+    paths = {}
+    for tendon, pulleys in A.EXOTENDON_PULLEYS_M.items():
+        side = -A.EXOTENDON_SIDE[tendon]        # +1: dorsal (n direction), -1: palmar
+        origin = o_mcp - 0.06 * u1 + side * h * n1
+        sites["secondmc"].append(f'<site name="{tendon}_origin" pos="{_v(origin)}" class="exo_pt"/>')
+        elements = [f'<site site="{tendon}_origin"/>']
+        crossed = list(pulleys)
+        for k, (seg, radius) in enumerate(pulleys.items()):
             u, n, o = geo.long_axis[seg], geo.dorsal[seg], geo.joint_pos[seg]
-            before = o - g * u + sign * h * n
-            after = g * u + sign * h * n
-            parent_list = sites["secondmc"] if parent_of[seg] == "secondmc" else cuff_sites[parent_of[seg]]
-            parent_list.append(f'<site name="{prefix}_{seg}_in" pos="{_v(before)}" class="exo_pt"/>')
-            cuff_sites[seg].append(f'<site name="{prefix}_{seg}_out" pos="{_v(after)}" class="exo_pt"/>')
-    r = A.EXOTENDON_PULLEY_RADIUS_M
-    pulley_body = {"proxph": "secondmc", "midph": "proxph", "distph": "midph"}
-    for seg in SEGMENTS:
-        body = pulley_body[seg]
-        centre = geo.joint_pos[seg]
-        wrap_geoms[body].append(f'<geom name="pulley_{seg}" type="cylinder" size="{r:g} 0.004" pos="{_v(centre)}" '
-                                f'quat="{_v(_quat_z_to(geo.axis[seg]))}" class="wrap"/>')
-        sites[body].append(f'<site name="pulley_{seg}_side" pos="{_v(centre + (r + 0.004) * geo.dorsal[seg])}" class="wrapside"/>')
+            parent = parent_of[seg]
+            if k == 0:
+                parent_sites = sites["secondmc"] if parent == "secondmc" else cuff_sites[parent]
+                parent_sites.append(f'<site name="{tendon}_{seg}_in" pos="{_v(o - (radius + clearance) * u + side * h * n)}" class="exo_pt"/>')
+                elements.append(f'<site site="{tendon}_{seg}_in"/>')
+            wrap_geoms[parent].append(
+                f'<geom name="{tendon}_pulley_{seg}" type="cylinder" size="{radius:g} 0.004" pos="{_v(o)}" '
+                f'quat="{_v(_quat_z_to(geo.axis[seg]))}" class="wrap"/>')
+            sites[parent].append(f'<site name="{tendon}_pulley_{seg}_side" pos="{_v(o + side * (radius + 0.003) * n)}" class="wrapside"/>')
+            last = k + 1 == len(crossed)
+            along = (radius + clearance) if last else 0.5 * geo.length[seg]
+            cuff_sites[seg].append(f'<site name="{tendon}_{seg}_out" pos="{_v(along * u + side * h * n)}" class="exo_pt"/>')
+            elements += [f'<geom geom="{tendon}_pulley_{seg}" sidesite="{tendon}_pulley_{seg}_side"/>',
+                         f'<site site="{tendon}_{seg}_out"/>']
+        paths[tendon] = "\n      ".join(elements)
+    tfd, tfp, te = paths["TFD"], paths["TFP"], paths["TE"]
 
-    def path(*elements):
-        return "\n      ".join(elements)
-
-    te = path('<site site="ext_origin"/>', '<site site="ext_proxph_in"/>',
-              '<geom geom="pulley_proxph" sidesite="pulley_proxph_side"/>', '<site site="ext_proxph_out"/>',
-              '<site site="ext_midph_in"/>', '<geom geom="pulley_midph" sidesite="pulley_midph_side"/>',
-              '<site site="ext_midph_out"/>', '<site site="ext_distph_in"/>',
-              '<geom geom="pulley_distph" sidesite="pulley_distph_side"/>', '<site site="ext_distph_out"/>')
-    tfd = path('<site site="flex_origin"/>', '<site site="flex_proxph_in"/>', '<site site="flex_proxph_out"/>',
-               '<site site="flex_midph_in"/>', '<site site="flex_midph_out"/>', '<site site="flex_distph_in"/>',
-               '<site site="flex_distph_out"/>')
-    tfp = path('<site site="flex_origin"/>', '<site site="flex_proxph_in"/>', '<site site="flex_proxph_out"/>')
     for name, body in (("TFD", tfd), ("TFP", tfp), ("TE", te)):
         tendons.append(f'<spatial name="{name}_path" class="exotendon_path">\n      {body}\n    </spatial>')
         lr = fitted.length_range_m.get(name, (0.05, 0.10))

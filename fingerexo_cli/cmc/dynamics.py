@@ -1,0 +1,183 @@
+"""The only MuJoCo-facing linearisation of the CMC.
+
+At the current state (after ``mj_step1``: positions, velocities, mass matrix and its factor) the
+generalised acceleration is affine in the actuator variables x (activations for actuators with
+activation dynamics, controls for those without):
+
+    M qacc = qfrc_passive - qfrc_bias + qfrc_applied + qfrc_constraint + R^T (g * x + b)
+
+with R the actuator moment matrix (``d.actuator_moment``, sparse, expanded here), g the force per
+unit activation at the current fibre length and velocity (active force-length x force-velocity for
+MuJoCo muscles) and b the activation-independent force (muscle passive force-length). g and b are
+MuJoCo's own: ``mj_fwdActuation`` is evaluated at x = 0 and x = 1, so any gain/bias type is handled.
+A finger is quasi-static: with phalanx inertias of 1e-7..1e-5 kg m^2, a torque imbalance sets the
+velocity within about a millisecond and the joint and muscle stiffness move it towards a new balance
+within a few tens, so the instantaneous acceleration says little about the motion over a 10 ms control
+interval. The map is therefore taken implicitly over the interval T (backward Euler in position and
+velocity, q+ = q + T v+, v+ = v + T qacc, as MuJoCo's implicit integrators do over one step):
+
+    (M - T D - T^2 K) qacc = f(x) + T K v,    D = df/dqvel,  K = df/dqpos
+
+so that qacc is the mean acceleration over the interval. D (joint damping, actuator force-velocity)
+and K (joint and tendon springs, gravity, muscle force-length and moment-arm changes; by finite
+differences) use the activations at the interval's start; Coriolis derivatives are left out
+(MuJoCo's ``implicitfast`` does the same).
+
+Constraint forces (joint limits) are held at their value from the last simulation step
+(``qfrc_constraint``): a finger resting on a limit is held by it, not by its muscles.
+
+Activation dynamics (MuJoCo ``muscle``: tau = tau_act (0.5 + 1.5 a) rising, tau_deact / (0.5 + 1.5 a)
+falling; ``filter``: tau = dynprm[0]) are inverted over one control interval of N Euler steps of dt,
+with tau frozen at the interval's start: a_T = u + (a_0 - u) (1 - dt/tau)^N.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
+POSITION_STEP = 1e-6   # rad (or m) for the stiffness finite differences
+
+
+class Linearizer:
+    """Reusable buffers for :meth:`linearize`; one per (model, data). ``horizon_s`` is T above
+    (0: instantaneous accelerations)."""
+
+    def __init__(self, model: mujoco.MjModel, horizon_s: float = 0.0):
+        self.model = model
+        self.horizon_s = float(horizon_s)
+        self.mass = np.zeros((model.nv, model.nv))
+        self.damping = np.zeros((model.nv, model.nv))
+        self.dforce_dvel = np.zeros(model.nu)
+        self._force_unit_dv = np.zeros(model.nu)
+        self._vel_saved = np.zeros(model.nu)
+        self.stiffness = np.zeros((model.nv, model.nv))
+        self._scratch = mujoco.MjData(model)
+        self._f_base = np.zeros(model.nv)
+        self._simple_dofs = bool(np.all(model.jnt_type[model.dof_jntid] >= int(mujoco.mjtJoint.mjJNT_SLIDE)))
+        self.moment = np.zeros((model.nu, model.nv))
+        self.force_per_unit = np.zeros(model.nu)
+        self.force_at_zero = np.zeros(model.nu)
+        self.qacc0 = np.zeros(model.nv)
+        self.qacc_per_unit = np.zeros((model.nu, model.nv))   # row i: qacc from x_i = 1 (minus qacc0)
+        self._rhs = np.zeros((model.nu, model.nv))
+        self._frc = np.zeros((1, model.nv))
+        self._qacc0 = np.zeros((1, model.nv))
+        self._act_saved = np.zeros(model.na)
+        self._ctrl_saved = np.zeros(model.nu)
+
+    def linearize(self, data: mujoco.MjData) -> None:
+        m = self.model
+        self._act_saved[:] = data.act
+        self._ctrl_saved[:] = data.ctrl
+        data.act[:] = 0.0
+        data.ctrl[:] = 0.0
+        mujoco.mj_fwdActuation(m, data)
+        self.force_at_zero[:] = data.actuator_force
+        data.act[:] = 1.0
+        data.ctrl[:] = 1.0
+        mujoco.mj_fwdActuation(m, data)
+        np.subtract(data.actuator_force, self.force_at_zero, out=self.force_per_unit)
+        data.act[:] = self._act_saved
+        data.ctrl[:] = self._ctrl_saved
+        if self.horizon_s > 0.0:
+            # d(actuator force)/d(actuator velocity) at the current activations: every actuator's force
+            # depends on its own velocity only, so one perturbed call gives them all.
+            mujoco.mj_fwdActuation(m, data)
+            self._force_unit_dv[:] = data.actuator_force
+            self._vel_saved[:] = data.actuator_velocity
+            data.actuator_velocity[:] += VELOCITY_STEP
+            mujoco.mj_fwdActuation(m, data)
+            self.dforce_dvel[:] = (data.actuator_force - self._force_unit_dv) / VELOCITY_STEP
+            data.actuator_velocity[:] = self._vel_saved
+
+        mujoco.mju_sparse2dense(self.moment, data.actuator_moment, data.moment_rownnz,
+                                data.moment_rowadr, data.moment_colind)
+        np.multiply(self.moment, self.force_per_unit[:, None], out=self._rhs)
+        self._frc[0] = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied + data.qfrc_constraint
+                        + self.force_at_zero @ self.moment)
+        if self.horizon_s > 0.0:
+            h = self.horizon_s
+            mujoco.mj_fullM(m, data, self.mass)
+            self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
+            self.damping[np.diag_indices(m.nv)] -= m.dof_damping
+            self._stiffness(data)
+            lhs = self.mass - h * self.damping - h * h * self.stiffness
+            self._frc[0] += h * (self.stiffness @ data.qvel)
+            solved = np.linalg.solve(lhs, np.vstack([self._rhs, self._frc]).T).T
+            self.qacc_per_unit[:] = solved[:-1]
+            self.qacc0[:] = solved[-1]
+        else:
+            mujoco.mj_solveM(m, data, self.qacc_per_unit, self._rhs)
+            mujoco.mj_solveM(m, data, self._qacc0, self._frc)
+            self.qacc0[:] = self._qacc0[0]
+
+
+    def _smooth_force(self, scratch: mujoco.MjData) -> np.ndarray:
+        mujoco.mj_fwdPosition(self.model, scratch)
+        mujoco.mj_fwdVelocity(self.model, scratch)
+        mujoco.mj_fwdActuation(self.model, scratch)
+        return scratch.qfrc_passive - scratch.qfrc_bias + scratch.qfrc_actuator
+
+    def _stiffness(self, data: mujoco.MjData) -> None:
+        """K = d(qfrc_passive - qfrc_bias + qfrc_actuator)/dqpos at the current activations (forward
+        differences; hinge and slide joints only, otherwise K = 0)."""
+        if not self._simple_dofs:
+            self.stiffness[:] = 0.0
+            return
+        m, s = self.model, self._scratch
+        s.qpos[:] = data.qpos
+        s.qvel[:] = data.qvel
+        s.act[:] = data.act
+        s.ctrl[:] = data.ctrl
+        base = self._smooth_force(s).copy()
+        for dof in range(m.nv):
+            adr = m.jnt_qposadr[m.dof_jntid[dof]]
+            s.qpos[adr] += POSITION_STEP
+            self.stiffness[:, dof] = (self._smooth_force(s) - base) / POSITION_STEP
+            s.qpos[adr] = data.qpos[adr]
+
+
+class ActivationDynamics:
+    """Reachable activations over one interval and the excitations that reach them."""
+
+    def __init__(self, model: mujoco.MjModel, actuator_ids: np.ndarray, interval_s: float):
+        self.ids = np.asarray(actuator_ids, dtype=int)
+        self.dt = float(model.opt.timestep)
+        self.n_steps = max(1, int(round(interval_s / self.dt)))
+        dyntype = model.actuator_dyntype[self.ids]
+        self.has_state = dyntype != int(mujoco.mjtDyn.mjDYN_NONE)
+        self.is_muscle = dyntype == int(mujoco.mjtDyn.mjDYN_MUSCLE)
+        self.tau_rise = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 0], model.actuator_dynprm[self.ids, 0])
+        self.tau_fall = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 1], model.actuator_dynprm[self.ids, 0])
+        self.act_index = np.where(self.has_state, model.actuator_actadr[self.ids] + model.actuator_actnum[self.ids] - 1, -1)
+
+    def current(self, data: mujoco.MjData) -> np.ndarray:
+        """Current activation (or the last control, for actuators without a state)."""
+        a0 = np.where(self.has_state, data.act[np.maximum(self.act_index, 0)] if data.act.size else 0.0,
+                      data.ctrl[self.ids])
+        return a0
+
+    def _decay(self, a0: np.ndarray, rising: np.ndarray) -> np.ndarray:
+        a_clamped = np.clip(a0, 0.0, 1.0)
+        scale = np.where(self.is_muscle, 0.5 + 1.5 * a_clamped, 1.0)
+        tau = np.where(rising, self.tau_rise * scale, self.tau_fall / scale)
+        per_step = np.clip(1.0 - self.dt / np.maximum(tau, 1e-9), 0.0, 1.0)
+        return per_step**self.n_steps
+
+    def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        decay_lo = self._decay(a0, u_lo > a0)
+        decay_hi = self._decay(a0, u_hi > a0)
+        lo = u_lo + (a0 - u_lo) * decay_lo
+        hi = u_hi + (a0 - u_hi) * decay_hi
+        lo = np.where(self.has_state, lo, u_lo)
+        hi = np.where(self.has_state, hi, u_hi)
+        return np.minimum(lo, hi), np.maximum(lo, hi)
+
+    def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
+        decay = self._decay(a0, a_target > a0)
+        u = (a_target - a0 * decay) / np.maximum(1.0 - decay, 1e-12)
+        u = np.where(self.has_state, u, a_target)
+        return np.clip(u, u_lo, u_hi)

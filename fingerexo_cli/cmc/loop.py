@@ -1,0 +1,220 @@
+"""Computed muscle control (Thelen & Anderson 2006, as in OpenSim's CMC) on a MuJoCo model.
+
+Each control interval T (default 10 ms), at time t:
+1. desired accelerations from PD feedback towards the reference at the end of the interval,
+   qdd* = qdd_ref(t+T) + kv (qd_ref(t+T) - qd(t)) + kp (q_ref(t+T) - q(t));
+2. static optimisation (Eq. 3, :mod:`qp`) over activations reachable within T from the current ones,
+   with the forces linear in activation at the current fibre length and velocity (:mod:`dynamics`);
+3. excitations that reach those activations over T (inverted activation dynamics);
+4. forward simulation in MuJoCo over T with those excitations: tracking error is a result.
+
+A failed QP, a non-finite state or a tracking error beyond ``error_limit_deg`` ends the trial with
+status ``infeasible``, the reason and the time. Nothing raises out of the loop.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from fingerexo_cli.cmc.dynamics import ActivationDynamics, Linearizer
+from fingerexo_cli.cmc.qp import TrackingQP
+from fingerexo_cli.errors import SpecError
+from fingerexo_cli.model.build import BuiltModel
+from fingerexo_cli.reference import Reference
+from fingerexo_cli.spec.schema import CMCSettings
+
+# Hooks for the device-controller loop (issue: virtual control): actuators whose control is set from
+# outside the QP each interval. Kept as plain arrays so the loop stays allocation-free.
+
+
+@dataclass
+class Trajectory:
+    """Time series of one CMC trial, sampled at the start of every control interval."""
+
+    time_s: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    ctrl: np.ndarray
+    actuator_force: np.ndarray      # MuJoCo sign: muscles pull with negative force
+    active_force: np.ndarray        # gain * activation (MuJoCo sign)
+    activation: np.ndarray          # per actuator: activation, or control for actuators without a state
+    qacc_error: np.ndarray          # QP acceleration error per tracked joint, rad/s^2
+    q_ref: np.ndarray               # reference angle per tracked joint, rad
+    tracked: list[str]
+    tracked_dof: np.ndarray
+    tracked_qpos: np.ndarray
+    primary: list[str]
+    bound_active: np.ndarray        # per actuator: True where an excitation bound below 1 / above 0 binds
+    status: str = "ok"
+    reason: str = ""
+    t_end_s: float = 0.0
+    wall_s: float = 0.0
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.time_s)
+
+
+def excitation_limits(built: BuiltModel, bounds: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-muscle excitation bounds: the actuator's ctrlrange narrowed by the spec's bounds."""
+    m = built.model
+    ids = built.muscle_ids
+    lo = np.where(m.actuator_ctrllimited[ids] > 0, m.actuator_ctrlrange[ids, 0], 0.0)
+    hi = np.where(m.actuator_ctrllimited[ids] > 0, m.actuator_ctrlrange[ids, 1], 1.0)
+    for k, i in enumerate(ids):
+        name = built.actuator_names[i]
+        if name in bounds:
+            lo[k] = max(lo[k], bounds[name][0])
+            hi[k] = min(hi[k], bounds[name][1])
+    return lo, hi
+
+
+def set_initial_state(built: BuiltModel, data: mujoco.MjData, reference: Reference) -> None:
+    q0, qd0, _ = reference.evaluate(0.0)
+    for name, q, qd in zip(reference.joints, q0, qd0):
+        data.qpos[built.joint_qpos(name)] = q
+        data.qvel[built.joint_dof(name)] = qd
+    mujoco.mj_forward(built.model, data)
+
+
+def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_s: float,
+            excitation_bounds: dict[str, tuple[float, float]] | None = None,
+            fixed_controls: dict[int, float] | None = None) -> Trajectory:
+    """Track ``reference`` for ``duration_s``; returns the :class:`Trajectory` (status inside)."""
+    m = built.model
+    data = mujoco.MjData(m)
+    tracked = list(cmc.weights)
+    missing = [j for j in tracked if j not in reference.joints]
+    if missing:
+        raise SpecError(f"cmc.weights: joints {missing} have no reference trajectory")
+    ref_index = np.array([reference.joints.index(j) for j in tracked])
+    dofs = np.array([built.joint_dof(j) for j in tracked])
+    qadr = np.array([built.joint_qpos(j) for j in tracked])
+    weights = np.array([cmc.weights[j] for j in tracked])
+    primary_mask = weights >= cmc.primary_weight
+    primary = [j for j, p in zip(tracked, primary_mask) if p]
+
+    muscles, reserves = built.muscle_ids, built.reserve_ids
+    x_ids = np.concatenate([muscles, reserves])
+    n_mus, n_x, n_t = len(muscles), len(x_ids), len(tracked)
+    u_lo, u_hi = excitation_limits(built, excitation_bounds or {})
+    fixed = dict(fixed_controls or {})
+    fixed_pos = np.array([int(np.where(muscles == i)[0][0]) for i in fixed], dtype=int)
+    fixed_val = np.array(list(fixed.values()), dtype=float)
+    if fixed_pos.size:
+        u_lo[fixed_pos] = fixed_val
+        u_hi[fixed_pos] = fixed_val
+    # Reserve variables are torques (N m) so that all columns of the QP are of one scale; their cost
+    # (tau / tau_opt)^2 equals the control squared of Eq. (3).
+    r_gear = m.actuator_gear[reserves, 0]
+    r_lo, r_hi = m.actuator_ctrlrange[reserves, 0] * r_gear, m.actuator_ctrlrange[reserves, 1] * r_gear
+    cost = np.concatenate([np.ones(n_mus), 1.0 / r_gear**2])
+    var_scale = np.concatenate([np.ones(n_mus), 1.0 / r_gear])
+
+    interval = cmc.interval_s
+    n_sub = max(1, int(round(interval / m.opt.timestep)))
+    n_steps = max(1, int(round(duration_s / interval)))
+    lin = Linearizer(m, horizon_s=interval)
+    dyn = ActivationDynamics(m, muscles, interval)
+    qp = TrackingQP(n_x, n_t, fast=(cmc.target == "fast"))
+    limit_rad = np.deg2rad(cmc.error_limit_deg)
+
+    traj = Trajectory(
+        time_s=np.arange(n_steps) * interval, qpos=np.zeros((n_steps, m.nq)), qvel=np.zeros((n_steps, m.nv)),
+        act=np.zeros((n_steps, m.na)), ctrl=np.zeros((n_steps, m.nu)), actuator_force=np.zeros((n_steps, m.nu)),
+        active_force=np.zeros((n_steps, m.nu)), activation=np.zeros((n_steps, m.nu)),
+        qacc_error=np.zeros((n_steps, n_t)), q_ref=np.zeros((n_steps, n_t)), tracked=tracked, tracked_dof=dofs,
+        tracked_qpos=qadr, primary=primary, bound_active=np.zeros((n_steps, m.nu), dtype=bool))
+    ref_q_all, ref_qd_all, ref_qdd_all = reference.evaluate(traj.time_s + interval)
+    ref_now = reference.evaluate(traj.time_s)[0][:, ref_index]
+    ref_q_all, ref_qd_all, ref_qdd_all = ref_q_all[:, ref_index], ref_qd_all[:, ref_index], ref_qdd_all[:, ref_index]
+    bound_limits = (u_hi < 1.0) | (u_lo > 0.0)
+
+    set_initial_state(built, data, reference)
+    if cmc.initial_equilibrium:
+        _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights,
+                             cost, var_scale, u_lo, u_hi, r_lo, r_hi)
+
+    start = time.perf_counter()
+    k_done = 0
+    for k in range(n_steps):
+        mujoco.mj_step1(m, data)
+        traj.qpos[k] = data.qpos
+        traj.qvel[k] = data.qvel
+        traj.act[k] = data.act
+        traj.q_ref[k] = ref_now[k]
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            traj.status, traj.reason = "infeasible", f"state diverged (non-finite) at t = {data.time:.3f} s"
+            break
+        err = data.qpos[qadr] - ref_now[k]
+        worst = np.abs(err[primary_mask]).max() if primary_mask.any() else 0.0
+        if worst > limit_rad:
+            j = tracked[int(np.argmax(np.where(primary_mask, np.abs(err), -1)))]
+            traj.status = "infeasible"
+            traj.reason = f"tracking error {np.rad2deg(worst):.1f} deg at {j} exceeds {cmc.error_limit_deg:g} deg at t = {traj.time_s[k]:.3f} s"
+            break
+
+        lin.linearize(data)
+        qdd_des = ref_qdd_all[k] + cmc.kv * (ref_qd_all[k] - data.qvel[dofs]) + cmc.kp * (ref_q_all[k] - data.qpos[qadr])
+        gain = lin.qacc_per_unit[x_ids][:, dofs].T * var_scale
+        rhs = qdd_des - lin.qacc0[dofs]
+        a0 = dyn.current(data)
+        a_lo, a_hi = dyn.reachable(a0, u_lo, u_hi)
+        result = qp.solve(gain, rhs, np.concatenate([a_lo, r_lo]), np.concatenate([a_hi, r_hi]), weights, cost)
+        if not result.ok:
+            traj.status, traj.reason = "infeasible", f"QP {result.status} at t = {traj.time_s[k]:.3f} s"
+            break
+        u = dyn.excitation(a0, result.x[:n_mus], u_lo, u_hi)
+        data.ctrl[muscles] = u
+        data.ctrl[reserves] = result.x[n_mus:] / r_gear
+        traj.qacc_error[k] = result.error
+        traj.bound_active[k, muscles] = bound_limits & ((u >= u_hi - 1e-9) & (u_hi < 1.0) | (u <= u_lo + 1e-9) & (u_lo > 0.0))
+
+        mujoco.mj_step2(m, data)
+        traj.ctrl[k] = data.ctrl
+        traj.actuator_force[k] = data.actuator_force
+        traj.activation[k] = data.ctrl
+        traj.activation[k, muscles] = a0
+        traj.active_force[k] = lin.force_per_unit * traj.activation[k]
+        for _ in range(n_sub - 1):
+            mujoco.mj_step(m, data)
+        k_done = k + 1
+    traj.wall_s = time.perf_counter() - start
+    if traj.status != "ok":
+        _truncate(traj, k_done)
+        traj.t_end_s = float(k_done * interval)
+    else:
+        traj.t_end_s = float(n_steps * interval)
+    return traj
+
+
+def _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights, cost,
+                         var_scale, u_lo, u_hi, r_lo, r_hi) -> None:
+    """Static optimisation at t = 0 with steady-state bounds: activations that hold the start posture."""
+    _, _, qdd0 = reference.evaluate(0.0)
+    for _ in range(3):
+        mujoco.mj_forward(m, data)
+        lin.linearize(data)
+        gain = lin.qacc_per_unit[x_ids][:, dofs].T * var_scale
+        rhs = qdd0[ref_index] - lin.qacc0[dofs]
+        result = qp.solve(gain, rhs, np.concatenate([u_lo, r_lo]), np.concatenate([u_hi, r_hi]), weights, cost)
+        if not result.ok:
+            return
+        n_mus = len(muscles)
+        has_state = dyn.has_state
+        data.act[dyn.act_index[has_state]] = result.x[:n_mus][has_state]
+        data.ctrl[muscles] = result.x[:n_mus]
+        data.ctrl[x_ids[n_mus:]] = result.x[n_mus:] * var_scale[n_mus:]
+    mujoco.mj_forward(m, data)
+
+
+def _truncate(traj: Trajectory, n: int) -> None:
+    for name in ("time_s", "qpos", "qvel", "act", "ctrl", "actuator_force", "active_force", "activation",
+                 "qacc_error", "q_ref", "bound_active"):
+        setattr(traj, name, getattr(traj, name)[:n])

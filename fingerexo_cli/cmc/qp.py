@@ -1,0 +1,84 @@
+"""Static-optimisation QP of the CMC (Eq. 3), set up once in OSQP and updated each control interval.
+
+Variables z = [x, e_hat]: x the actuator variables (muscle/exotendon activations, reserve controls),
+e_hat_j = e_j / s_j the scaled acceleration error of tracked joint j, e = qdd* - qdd(x). Eq. (3) reads
+
+    min  sum_i x_i^2 + sum_j w_j e_j^2
+    s.t. (G x)_j + e_j = qdd*_j - qdd0_j,     x_min <= x <= x_max
+
+with G the acceleration per unit x (rows: tracked joints). Each equality row is divided by
+s_j = max_i |G_ji| so that its entries are at most 1 (the accelerations of a finger are ~1e6 rad/s^2
+per unit activation); the cost of e_hat_j is then w_j s_j^2. The "fast" target fixes e = 0.
+The sparsity pattern never changes: P is diagonal, A = [[I, 0], [G/s, I], [0, I]] with G dense.
+No MuJoCo here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000,
+                     warm_starting=True, adaptive_rho=True, check_termination=10)
+SOLVED = {"solved", "solved inaccurate"}
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray
+    error: np.ndarray     # acceleration error e per tracked joint, rad/s^2
+    status: str
+    ok: bool
+
+
+class TrackingQP:
+    def __init__(self, n_x: int, n_t: int, fast: bool = False):
+        self.n_x, self.n_t, self.fast = n_x, n_t, fast
+        n = n_x + n_t
+        p_pattern = sp.identity(n, format="csc")
+        pattern = np.zeros((n_x + 2 * n_t, n))
+        pattern[:n_x, :n_x] = np.eye(n_x)
+        pattern[n_x:n_x + n_t, :n_x] = 1.0
+        pattern[n_x:n_x + n_t, n_x:] = np.eye(n_t)
+        pattern[n_x + n_t:, n_x:] = np.eye(n_t)
+        a_matrix = sp.csc_matrix(pattern)
+        a_matrix.sort_indices()
+        self._a_rows, self._a_cols = self._csc_coordinates(a_matrix)
+        self._a_dense = pattern.copy()
+        self._p_diag = np.ones(n)
+        self._lower = np.zeros(n_x + 2 * n_t)
+        self._upper = np.zeros(n_x + 2 * n_t)
+        e_bound = 0.0 if fast else np.inf
+        self._lower[n_x + n_t:] = -e_bound
+        self._upper[n_x + n_t:] = e_bound
+        self._solver = osqp.OSQP()
+        self._solver.setup(P=p_pattern, q=np.zeros(n), A=a_matrix, l=-np.ones(len(self._lower)),
+                           u=np.ones(len(self._upper)), **OSQP_SETTINGS)
+
+    @staticmethod
+    def _csc_coordinates(matrix: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+        cols = np.repeat(np.arange(matrix.shape[1]), np.diff(matrix.indptr))
+        return matrix.indices.copy(), cols
+
+    def solve(self, gain: np.ndarray, rhs: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray,
+              weights: np.ndarray, cost: np.ndarray) -> QPResult:
+        """``gain`` (n_t, n_x) = G; ``rhs`` = qdd* - qdd0; ``cost`` per x (1 in Eq. 3)."""
+        n_x, n_t = self.n_x, self.n_t
+        scale = np.maximum(np.abs(gain).max(axis=1), 1e-12)
+        self._a_dense[n_x:n_x + n_t, :n_x] = gain / scale[:, None]
+        self._p_diag[:n_x] = 2.0 * cost
+        self._p_diag[n_x:] = 2.0 * weights * scale**2
+        self._lower[:n_x] = x_lo
+        self._upper[:n_x] = x_hi
+        self._lower[n_x:n_x + n_t] = rhs / scale
+        self._upper[n_x:n_x + n_t] = rhs / scale
+        self._solver.update(Px=self._p_diag, Ax=self._a_dense[self._a_rows, self._a_cols],
+                            l=self._lower, u=self._upper)
+        result = self._solver.solve(raise_error=False)
+        status = str(result.info.status)
+        ok = status in SOLVED and result.x is not None and np.all(np.isfinite(result.x))
+        z = result.x if ok else np.full(n_x + n_t, np.nan)
+        return QPResult(x=z[:n_x].copy(), error=z[n_x:] * scale, status=status, ok=ok)

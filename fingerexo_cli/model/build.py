@@ -1,0 +1,187 @@
+"""The only place that compiles MJCF. Applies a trial's edits through ``mujoco.MjSpec`` and adds the
+CMC's reserve actuators, then returns the compiled model with name -> index maps.
+
+Edits (each a small function of the spec):
+* ``k1``-``k4``: tendon ``stiffness`` (N/m);
+* ``misalignment_mm``: moves every site that carries a dorsal unit vector in its ``user`` data by
+  (new - model's ``misalignment_mm`` custom numeric) along that vector (both ends of each spring move
+  together, so the springs' rest lengths are unchanged);
+* muscle ``f0_scale``: gainprm[2] (force) x factor;
+* muscle ``l_opt_scale`` (contracture): with ``lengthrange`` and the tendon slack length fixed,
+  L0' = s L0 and range' = (lengthrange - l_slack) / L0', i.e. range' = r0_slack + (range - r0_slack)/s
+  where l_slack = lengthrange0 - range0 L0 (MuJoCo's muscle length mapping);
+* joint ``stiffness_scale`` / ``damping_scale``;
+* reserves: one motor per joint with degrees of freedom to track, gear = ``reserve_torque_Nm``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from fingerexo_cli.errors import ModelError, SpecError
+from fingerexo_cli.spec.schema import TrialSpec
+
+RESERVE_PREFIX = "reserve_"
+
+
+@dataclass
+class BuiltModel:
+    model: mujoco.MjModel
+    path: Path
+    build_s: float
+    joint_names: list[str]
+    actuator_names: list[str]
+    muscle_ids: np.ndarray          # actuators with activation dynamics that the QP treats as muscles
+    exotendon_ids: np.ndarray       # subset of muscle_ids that belong to the device
+    reserve_ids: np.ndarray
+    reserve_joint: list[str]
+    spring_tendon_ids: dict[str, int] = field(default_factory=dict)
+    misalignment_mm: float | None = None
+
+    def joint_dof(self, name: str) -> int:
+        return int(self.model.jnt_dofadr[self.model.joint(name).id])
+
+    def joint_qpos(self, name: str) -> int:
+        return int(self.model.jnt_qposadr[self.model.joint(name).id])
+
+
+def _named(items) -> dict[str, object]:
+    return {item.name: item for item in items}
+
+
+def _check_names(kind: str, field_name: str, names, available, source) -> None:
+    for name in names:
+        if name not in available:
+            raise SpecError(f"{source}: field '{field_name}': unknown {kind} '{name}' "
+                            f"(model has: {', '.join(sorted(available)) or 'none'})")
+
+
+def _apply_misalignment(spec: mujoco.MjSpec, value_mm: float, source) -> float:
+    try:
+        current = float(spec.numeric("misalignment_mm").data[0])
+    except Exception:
+        raise SpecError(f"{source}: field 'misalignment_mm': the model has no 'misalignment_mm' custom numeric") from None
+    delta_m = (value_mm - current) / 1000.0
+    for site in spec.sites:
+        direction = np.array(list(site.userdata)[:3]) if len(site.userdata) >= 3 else np.zeros(3)
+        if np.any(direction):
+            site.pos = np.array(site.pos) + delta_m * direction
+    spec.numeric("misalignment_mm").data = [value_mm]
+    return value_mm
+
+
+def _scale_optimal_length(actuator, scale: float) -> None:
+    gain = np.array(actuator.gainprm)
+    bias = np.array(actuator.biasprm)
+    r0, r1 = gain[0], gain[1]
+    lr0, lr1 = actuator.lengthrange
+    l0 = (lr1 - lr0) / (r1 - r0)
+    l_slack = lr0 - r0 * l0
+    new_l0 = scale * l0
+    new_range = ((lr0 - l_slack) / new_l0, (lr1 - l_slack) / new_l0)
+    gain[0:2] = new_range
+    actuator.gainprm = gain
+    if actuator.biastype == mujoco.mjtBias.mjBIAS_MUSCLE:
+        bias[0:2] = new_range
+        actuator.biasprm = bias
+
+
+def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str] | None = None) -> BuiltModel:
+    """Compile ``trial.model`` with the trial's edits and reserve actuators for ``tracked`` joints."""
+    start = time.perf_counter()
+    path = Path(trial.model)
+    if not path.is_file():
+        raise ModelError(f"{source}: field 'model': model file not found: {path}")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:
+        raise ModelError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from None
+
+    tendons = _named(spec.tendons)
+    joints = _named(spec.joints)
+    actuators = _named(spec.actuators)
+
+    for name in ("k1", "k2", "k3", "k4"):
+        value = getattr(trial, name)
+        if value is not None:
+            if name not in tendons:
+                raise SpecError(f"{source}: field '{name}': the model has no spring tendon '{name}'")
+            stiffness = np.array(tendons[name].stiffness)
+            stiffness[0] = value
+            tendons[name].stiffness = stiffness
+    misalignment = None
+    if trial.misalignment_mm is not None:
+        misalignment = _apply_misalignment(spec, trial.misalignment_mm, source)
+
+    _check_names("actuator", "muscles", trial.muscles, actuators, source)
+    for name, edit in trial.muscles.items():
+        actuator = actuators[name]
+        if actuator.gaintype != mujoco.mjtGain.mjGAIN_MUSCLE:
+            raise SpecError(f"{source}: field 'muscles.{name}': actuator '{name}' is not a muscle")
+        if edit.f0_scale != 1.0:
+            gain = np.array(actuator.gainprm)
+            bias = np.array(actuator.biasprm)
+            if gain[2] <= 0:
+                raise SpecError(f"{source}: field 'muscles.{name}.f0_scale': muscle '{name}' has no explicit force")
+            gain[2] *= edit.f0_scale
+            actuator.gainprm = gain
+            if actuator.biastype == mujoco.mjtBias.mjBIAS_MUSCLE:
+                bias[2] *= edit.f0_scale
+                actuator.biasprm = bias
+        if edit.l_opt_scale != 1.0:
+            _scale_optimal_length(actuator, edit.l_opt_scale)
+
+    _check_names("joint", "joints", trial.joints, joints, source)
+    for name, edit in trial.joints.items():
+        joint = joints[name]
+        joint.stiffness = np.array(joint.stiffness) * edit.stiffness_scale
+        joint.damping = np.array(joint.damping) * edit.damping_scale
+
+    tracked = list(tracked if tracked is not None else trial.cmc.weights)
+    _check_names("joint", "cmc.weights", tracked, joints, source)
+    if trial.cmc.reserve_joints is not None:
+        reserved = list(trial.cmc.reserve_joints)
+        _check_names("joint", "cmc.reserve_joints", reserved, joints, source)
+    else:
+        reserved = [j for j in tracked if trial.cmc.weights.get(j, 0.0) >= trial.cmc.primary_weight]
+    reserve_joint = []
+    for name in reserved:
+        reserve = spec.add_actuator()
+        reserve.name = RESERVE_PREFIX + name
+        reserve.target = name
+        reserve.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        reserve.gear = [trial.cmc.reserve_torque_Nm, 0, 0, 0, 0, 0]
+        reserve.ctrllimited = 1
+        reserve.ctrlrange = [-trial.cmc.reserve_limit, trial.cmc.reserve_limit]
+        reserve_joint.append(name)
+    if trial.cmc.timestep_s is not None:
+        spec.option.timestep = trial.cmc.timestep_s
+
+    try:
+        model = spec.compile()
+    except Exception as exc:
+        raise ModelError(f"{path}: does not compile: {str(exc).splitlines()[0]}") from None
+
+    actuator_names = [model.actuator(i).name for i in range(model.nu)]
+    _check_names("actuator", "excitation_bounds", trial.excitation_bounds, actuator_names, source)
+    reserve_ids = np.array([actuator_names.index(RESERVE_PREFIX + j) for j in reserve_joint], dtype=int)
+    muscle_ids = np.array([i for i in range(model.nu) if i not in set(reserve_ids)], dtype=int)
+    for i in muscle_ids:
+        supported = (mujoco.mjtDyn.mjDYN_MUSCLE, mujoco.mjtDyn.mjDYN_NONE, mujoco.mjtDyn.mjDYN_FILTER)
+        if int(model.actuator_dyntype[i]) not in {int(t) for t in supported}:
+            raise ModelError(f"{path}: actuator '{actuator_names[i]}': activation dynamics type "
+                             f"{model.actuator_dyntype[i]} is not supported by the CMC")
+    exotendon_ids = np.array([actuator_names.index(n) for n in trial.exotendons if n in actuator_names], dtype=int)
+    springs = {name: model.tendon(name).id for name in ("k1", "k2", "k3", "k4") if name in tendons}
+    if misalignment is None and "misalignment_mm" in {n.name for n in spec.numerics}:
+        misalignment = float(spec.numeric("misalignment_mm").data[0])
+    return BuiltModel(
+        model=model, path=path, build_s=time.perf_counter() - start,
+        joint_names=[model.joint(i).name for i in range(model.njnt)], actuator_names=actuator_names,
+        muscle_ids=muscle_ids, exotendon_ids=exotendon_ids, reserve_ids=reserve_ids,
+        reserve_joint=reserve_joint, spring_tendon_ids=springs, misalignment_mm=misalignment)

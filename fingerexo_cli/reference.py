@@ -1,0 +1,77 @@
+"""Desired joint trajectories.
+
+Eq. (1) of Agarwal et al. 2016 per joint, with an offset so the motion can start from rest:
+
+    theta_j(t) = offset_j + amplitude_j sin(omega t + phi_j),   theta_DIP = 2/3 theta_PIP
+
+The default ``phase_deg = -90`` gives theta = offset - amplitude cos(omega t): at rest at t = 0.
+Joints not given are held at a constant value (the exoskeleton's relative angles at 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    offset_rad: float
+    amplitude_rad: float
+    omega_rad_s: float
+    phase_rad: float
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = self.omega_rad_s * t + self.phase_rad
+        q = self.offset_rad + self.amplitude_rad * np.sin(arg)
+        qd = self.amplitude_rad * self.omega_rad_s * np.cos(arg)
+        qdd = -self.amplitude_rad * self.omega_rad_s**2 * np.sin(arg)
+        return q, qd, qdd
+
+
+class Reference:
+    """Reference for a list of joints: ``evaluate(t) -> (q, qd, qdd)``, arrays of shape (n_joints,) or
+    (n_times, n_joints)."""
+
+    def __init__(self, joints: list[str], q_fn):
+        self.joints = list(joints)
+        self._q_fn = q_fn
+
+    def evaluate(self, t):
+        return self._q_fn(np.asarray(t, dtype=float))
+
+
+def sinusoid_reference(joints: dict[str, Sinusoid], coupled: dict[str, tuple[str, float]],
+                       held: dict[str, float]) -> Reference:
+    """Build a :class:`Reference`: ``joints`` by Eq. (1), ``coupled[j] = (source, ratio)`` gives
+    theta_j = ratio * theta_source (DIP = 2/3 PIP), ``held`` joints stay at their value (rad)."""
+    names = list(joints) + list(coupled) + list(held)
+
+    def q_fn(t):
+        cols = {}
+        for name, sine in joints.items():
+            cols[name] = sine.evaluate(t)
+        for name, (source, ratio) in coupled.items():
+            cols[name] = tuple(ratio * c for c in cols[source])
+        for name, value in held.items():
+            cols[name] = (np.full_like(t, value), np.zeros_like(t), np.zeros_like(t))
+        q = np.stack([cols[n][0] for n in names], axis=-1)
+        qd = np.stack([cols[n][1] for n in names], axis=-1)
+        qdd = np.stack([cols[n][2] for n in names], axis=-1)
+        return q, qd, qdd
+
+    return Reference(names, q_fn)
+
+
+def reference_from_spec(trajectory) -> Reference:
+    """Reference of a :class:`fingerexo_cli.spec.schema.Trajectory` (Eq. 1 joints, couplings, held)."""
+    omega = 2.0 * np.pi * trajectory.frequency_hz
+    joints = {}
+    for name, motion in trajectory.joints.items():
+        offset = motion.amplitude_deg if motion.offset_deg is None else motion.offset_deg
+        joints[name] = Sinusoid(np.deg2rad(offset), np.deg2rad(motion.amplitude_deg), omega,
+                                np.deg2rad(motion.phase_deg))
+    coupled = {name: (c.source, c.ratio) for name, c in trajectory.coupled.items()}
+    held = {name: np.deg2rad(value) for name, value in trajectory.held_deg.items()}
+    return sinusoid_reference(joints, coupled, held)

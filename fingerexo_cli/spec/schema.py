@@ -1,0 +1,115 @@
+"""Pydantic models of a trial spec (``fingerexo run CONFIG.yaml``). Unknown keys are rejected.
+
+Units are in the field names or descriptions: angles in degrees, stiffness in N/m (springs) or as a
+scale factor, forces in N, times in s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_MODEL = REPO_ROOT / "models" / "finger_exo.xml"
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class JointMotion(Strict):
+    """Eq. (1): theta = offset + amplitude sin(2 pi f t + phase)."""
+
+    amplitude_deg: float = Field(description="half the peak-to-peak excursion, deg", ge=0, le=180)
+    offset_deg: float | None = Field(None, description="mean angle, deg (default: amplitude, so the motion starts at 0)")
+    phase_deg: float = Field(-90.0, description="phase, deg (-90: start at rest at offset - amplitude)")
+
+
+class Coupling(Strict):
+    source: str = Field(description="joint this one follows")
+    ratio: float = Field(description="theta = ratio * theta_source (DIP = 2/3 PIP)", ge=-10, le=10)
+
+
+def _default_joints() -> dict[str, JointMotion]:
+    # Default motion (issue: MCP 0->60, PIP 0->75, DIP 0->50 deg at 0.25 Hz).
+    return {"mcp": JointMotion(amplitude_deg=30.0), "pip": JointMotion(amplitude_deg=37.5)}
+
+
+class Trajectory(Strict):
+    duration_s: float = Field(4.0, description="trial duration, s", gt=0, le=600)
+    frequency_hz: float = Field(0.25, description="frequency of Eq. (1), Hz", gt=0, le=20)
+    joints: dict[str, JointMotion] = Field(default_factory=_default_joints)
+    coupled: dict[str, Coupling] = Field(
+        default_factory=lambda: {"dip": Coupling(source="pip", ratio=2.0 / 3.0)})
+    held_deg: dict[str, float] = Field(
+        default_factory=lambda: {"exo_prox": 0.0, "exo_mid": 0.0, "exo_dist": 0.0},
+        description="joints held at a constant angle, deg (the exoskeleton's relative angles)")
+
+    @model_validator(mode="after")
+    def _coupling_sources_exist(self):
+        for name, coupling in self.coupled.items():
+            if coupling.source not in self.joints:
+                raise ValueError(f"coupled.{name}.source '{coupling.source}' is not one of joints {sorted(self.joints)}")
+        return self
+
+
+def _default_weights() -> dict[str, float]:
+    # Eq. (3): w_fin = 1000, w_exo = 0.1 (paper §3.4).
+    return {"mcp": 1000.0, "pip": 1000.0, "dip": 1000.0, "exo_prox": 0.1, "exo_mid": 0.1, "exo_dist": 0.1}
+
+
+class CMCSettings(Strict):
+    interval_s: float = Field(0.01, description="control interval, s", gt=0, le=0.1)
+    kp: float = Field(100.0, description="proportional gain, 1/s^2", ge=0)
+    kv: float = Field(20.0, description="derivative gain, 1/s", ge=0)
+    target: Literal["slow", "fast"] = Field("slow", description="slow: tracking in the cost (Eq. 3); fast: equality")
+    weights: dict[str, float] = Field(default_factory=_default_weights,
+                                      description="tracking weight per joint (Eq. 3), (rad/s^2)^-2")
+    primary_weight: float = Field(1.0, description="joints with weight >= this are the tracked finger joints", gt=0)
+    reserve_joints: list[str] | None = Field(
+        None, description="joints with a reserve actuator (default: the tracked finger joints, weight >= primary_weight)")
+    reserve_torque_Nm: float = Field(0.001, description="reserve actuator optimal torque, N m (cost = (tau/this)^2)", gt=0)
+    reserve_limit: float = Field(1000.0, description="reserve control bound, multiples of the optimal torque", gt=0)
+    error_limit_deg: float = Field(10.0, description="tracking error that ends the trial as infeasible, deg", gt=0)
+    timestep_s: float | None = Field(None, description="simulation time step, s (default: the model's)", gt=0, le=0.01)
+    initial_equilibrium: bool = Field(True, description="start from activations that hold the initial posture")
+
+
+class MuscleEdit(Strict):
+    f0_scale: float = Field(1.0, description="max isometric force x factor", ge=0, le=10)
+    l_opt_scale: float = Field(1.0, description="optimal fibre length x factor, tendon slack length fixed", gt=0, le=3)
+
+
+class JointEdit(Strict):
+    stiffness_scale: float = Field(1.0, description="passive stiffness x factor", ge=0, le=100)
+    damping_scale: float = Field(1.0, description="passive damping x factor", ge=0, le=100)
+
+
+class TrialSpec(Strict):
+    """One CMC trial: model, design (k1-k4, misalignment), motion, CMC settings, bounds and edits."""
+
+    model: Path = Field(DEFAULT_MODEL, description="MJCF model file (relative to the YAML file's folder)")
+    k1: float | None = Field(None, description="spring k1 stiffness, N/m (default: the model's)", ge=0, le=1e5)
+    k2: float | None = Field(None, description="spring k2 stiffness, N/m", ge=0, le=1e5)
+    k3: float | None = Field(None, description="spring k3 stiffness, N/m", ge=0, le=1e5)
+    k4: float | None = Field(None, description="spring k4 stiffness, N/m", ge=0, le=1e5)
+    misalignment_mm: float | None = Field(None, description="dorsal offset of the exo hinges, mm", ge=0, le=20)
+    trajectory: Trajectory = Field(default_factory=Trajectory)
+    cmc: CMCSettings = Field(default_factory=CMCSettings)
+    excitation_bounds: dict[str, tuple[float, float]] = Field(
+        default_factory=dict, description="per-actuator excitation bounds [min, max] within [0, 1]")
+    muscles: dict[str, MuscleEdit] = Field(default_factory=dict, description="per-muscle parameter edits")
+    joints: dict[str, JointEdit] = Field(default_factory=dict, description="per-joint passive property edits")
+    exotendons: list[str] = Field(default_factory=lambda: ["TFD", "TFP", "TE"],
+                                  description="actuators that belong to the device (the rest are muscles)")
+    seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
+
+    @field_validator("excitation_bounds")
+    @classmethod
+    def _bounds_in_unit_interval(cls, value):
+        for name, (lo, hi) in value.items():
+            if not (0.0 <= lo <= hi <= 1.0):
+                raise ValueError(f"{name}: bounds must satisfy 0 <= min <= max <= 1, got [{lo}, {hi}]")
+        return value
