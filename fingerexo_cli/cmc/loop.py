@@ -27,8 +27,6 @@ from fingerexo_cli.model.build import BuiltModel
 from fingerexo_cli.reference import Reference
 from fingerexo_cli.spec.schema import CMCSettings
 
-# Hooks for the device-controller loop (issue: virtual control): actuators whose control is set from
-# outside the QP each interval. Kept as plain arrays so the loop stays allocation-free.
 
 
 @dataclass
@@ -43,6 +41,7 @@ class Trajectory:
     actuator_force: np.ndarray      # MuJoCo sign: muscles pull with negative force
     active_force: np.ndarray        # gain * activation (MuJoCo sign)
     activation: np.ndarray          # per actuator: activation, or control for actuators without a state
+    qfrc_actuator: np.ndarray       # net actuator generalised force per dof (N m)
     qacc_error: np.ndarray          # QP acceleration error per tracked joint, rad/s^2
     q_ref: np.ndarray               # reference angle per tracked joint, rad
     tracked: list[str]
@@ -129,6 +128,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         time_s=np.arange(n_steps) * interval, qpos=np.zeros((n_steps, m.nq)), qvel=np.zeros((n_steps, m.nv)),
         act=np.zeros((n_steps, m.na)), ctrl=np.zeros((n_steps, m.nu)), actuator_force=np.zeros((n_steps, m.nu)),
         active_force=np.zeros((n_steps, m.nu)), activation=np.zeros((n_steps, m.nu)),
+        qfrc_actuator=np.zeros((n_steps, m.nv)),
         qacc_error=np.zeros((n_steps, n_t)), q_ref=np.zeros((n_steps, n_t)), tracked=tracked, tracked_dof=dofs,
         tracked_qpos=qadr, primary=primary, bound_active=np.zeros((n_steps, m.nu), dtype=bool))
     ref_q_all, ref_qd_all, ref_qdd_all = reference.evaluate(traj.time_s + interval)
@@ -179,6 +179,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         mujoco.mj_step2(m, data)
         traj.ctrl[k] = data.ctrl
         traj.actuator_force[k] = data.actuator_force
+        traj.qfrc_actuator[k] = data.qfrc_actuator
         traj.activation[k] = data.ctrl
         traj.activation[k, muscles] = a0
         traj.active_force[k] = lin.force_per_unit * traj.activation[k]
@@ -215,6 +216,6 @@ def _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference,
 
 
 def _truncate(traj: Trajectory, n: int) -> None:
-    for name in ("time_s", "qpos", "qvel", "act", "ctrl", "actuator_force", "active_force", "activation",
+    for name in ("time_s", "qpos", "qvel", "act", "ctrl", "actuator_force", "active_force", "activation", "qfrc_actuator",
                  "qacc_error", "q_ref", "bound_active"):
         setattr(traj, name, getattr(traj, name)[:n])

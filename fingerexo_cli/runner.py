@@ -1,0 +1,21 @@
+"""Run trials and write their results. (Studies: sweeps over cases, executors, resume.)"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fingerexo_cli.spec.load import load_trial
+from fingerexo_cli.store import write_manifest, write_series, write_table
+from fingerexo_cli.trial import run_trial
+
+
+def run_trial_to_folder(config: Path, overrides: list[str], out: Path) -> dict:
+    """``fingerexo run``: one trial -> ``out``/metrics.parquet, series.h5, manifest.json."""
+    spec = load_trial(config, overrides)
+    result = run_trial(spec, source=str(config))
+    out = Path(out)
+    write_table(out / "metrics.parquet", [result.metrics])
+    write_series(out / "series.h5", {"": (result.series, result.attrs)})
+    write_manifest(out / "manifest.json", spec.model_dump(mode="json"),
+                   {"config": str(config), "overrides": list(overrides)})
+    return result.metrics

@@ -1,0 +1,84 @@
+"""One trial end to end: spec -> model -> CMC -> replayed quantities -> metrics and series.
+
+Numerical failures are data (status ``infeasible`` or ``error`` with a reason); input errors
+(:class:`FingerexoError`) propagate so the CLI can report them.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fingerexo_cli.cmc.loop import Trajectory, run_cmc
+from fingerexo_cli.cmc.reactions import replay
+from fingerexo_cli.errors import FingerexoError
+from fingerexo_cli.metrics import compute_metrics
+from fingerexo_cli.model.build import BuiltModel, build_model
+from fingerexo_cli.reference import reference_from_spec
+from fingerexo_cli.spec.schema import TrialSpec
+
+
+@dataclass
+class TrialResult:
+    metrics: dict[str, float | str]
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    attrs: dict[str, list[str]] = field(default_factory=dict)
+
+
+def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
+    return [j for j in traj.primary if j in built.joint_names]
+
+
+def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -> TrialResult:
+    built = build_model(spec, source=source)
+    reference = reference_from_spec(spec.trajectory)
+    traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds)
+    metrics: dict[str, float | str] = {"status": traj.status, "reason": traj.reason}
+    try:
+        joints = reaction_joints(built, traj)
+        replayed = replay(built, traj, joints)
+        metrics.update(compute_metrics(built, traj, replayed, joints))
+    except FingerexoError:
+        raise
+    except Exception as exc:  # a numerical failure in post-processing is a result, not a crash
+        metrics.update(status="error", reason=f"metrics failed: {exc!r}; {traceback.format_exc(limit=1)}")
+        replayed, joints = {}, []
+    metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s))
+    result = TrialResult(metrics=metrics)
+    if want_series:
+        result.series, result.attrs = trial_series(built, traj, replayed, joints)
+    return result
+
+
+def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):
+    """Time series for HDF5: time; q and q_ref per tracked joint; excitation, activation, force per
+    actuator; reserve torques; joint reaction forces; spring forces."""
+    m = built.model
+    muscles = built.muscle_ids
+    series = {
+        "time_s": traj.time_s,
+        "q_rad": traj.qpos[:, traj.tracked_qpos],
+        "q_ref_rad": traj.q_ref,
+        "excitation": traj.ctrl[:, muscles],
+        "activation": traj.activation[:, muscles],
+        "force_N": -traj.actuator_force[:, muscles],
+        "active_force_N": -traj.active_force[:, muscles],
+        "reserve_torque_Nm": traj.actuator_force[:, built.reserve_ids] * m.actuator_gear[built.reserve_ids, 0],
+    }
+    attrs = {"q_rad": traj.tracked, "q_ref_rad": traj.tracked,
+             "excitation": [built.actuator_names[i] for i in muscles],
+             "activation": [built.actuator_names[i] for i in muscles],
+             "force_N": [built.actuator_names[i] for i in muscles],
+             "active_force_N": [built.actuator_names[i] for i in muscles],
+             "reserve_torque_Nm": built.reserve_joint}
+    if replayed:
+        series["joint_reaction_N"] = replayed["joint_reaction_N"]
+        attrs["joint_reaction_N"] = joints
+        springs = list(built.spring_tendon_ids)
+        if springs:
+            series["spring_force_N"] = replayed["tendon_tension_N"][:, [built.spring_tendon_ids[k] for k in springs]]
+            attrs["spring_force_N"] = springs
+    return series, attrs
