@@ -41,7 +41,7 @@
       <site name="EIP_P0" pos="-0.01081 0.01528 0.00681" class="muscle_pt"/>
       <site name="EIP_P1" pos="0.00441 -0.02602 0.01285" class="muscle_pt"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
-        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.00148257" springref="0.579449"/>
+        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.00148257" springref="0.3534"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>

@@ -160,24 +160,33 @@ class ActivationDynamics:
                       data.ctrl[self.ids])
         return a0
 
-    def _decay(self, a0: np.ndarray, rising: np.ndarray) -> np.ndarray:
-        a_clamped = np.clip(a0, 0.0, 1.0)
-        scale = np.where(self.is_muscle, 0.5 + 1.5 * a_clamped, 1.0)
-        tau = np.where(rising, self.tau_rise * scale, self.tau_fall / scale)
-        per_step = np.clip(1.0 - self.dt / np.maximum(tau, 1e-9), 0.0, 1.0)
-        return per_step**self.n_steps
+    def final_activation(self, a0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Activation after the interval with constant excitation ``u``: MuJoCo's Euler recursion of its
+        activation dynamics, step by step (tau depends on the activation as it rises or falls)."""
+        a = np.array(a0, dtype=float)
+        u = np.clip(u, 0.0, 1.0)
+        for _ in range(self.n_steps):
+            a_clamped = np.clip(a, 0.0, 1.0)
+            scale = np.where(self.is_muscle, 0.5 + 1.5 * a_clamped, 1.0)
+            tau = np.where(u > a, self.tau_rise * scale, self.tau_fall / scale)
+            a = a + self.dt * (u - a) / np.maximum(tau, 1e-9)
+        return np.where(self.has_state, a, u)
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        decay_lo = self._decay(a0, u_lo > a0)
-        decay_hi = self._decay(a0, u_hi > a0)
-        lo = u_lo + (a0 - u_lo) * decay_lo
-        hi = u_hi + (a0 - u_hi) * decay_hi
-        lo = np.where(self.has_state, lo, u_lo)
-        hi = np.where(self.has_state, hi, u_hi)
+        lo = self.final_activation(a0, u_lo)
+        hi = self.final_activation(a0, u_hi)
         return np.minimum(lo, hi), np.maximum(lo, hi)
 
     def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
-        decay = self._decay(a0, a_target > a0)
-        u = (a_target - a0 * decay) / np.maximum(1.0 - decay, 1e-12)
-        u = np.where(self.has_state, u, a_target)
-        return np.clip(u, u_lo, u_hi)
+        """Excitation whose final activation is ``a_target`` (secant iterations on the exact recursion,
+        started from the first-order solution with tau at the interval's mean activation)."""
+        a_mid = np.clip(0.5 * (a0 + a_target), 0.0, 1.0)
+        scale = np.where(self.is_muscle, 0.5 + 1.5 * a_mid, 1.0)
+        tau = np.where(a_target > a0, self.tau_rise * scale, self.tau_fall / scale)
+        decay = np.clip(1.0 - self.dt / np.maximum(tau, 1e-9), 0.0, 1.0) ** self.n_steps
+        u = np.clip((a_target - a0 * decay) / np.maximum(1.0 - decay, 1e-12), u_lo, u_hi)
+        for _ in range(2):
+            reached = self.final_activation(a0, u)
+            step = np.where(np.abs(1.0 - decay) > 1e-12, (a_target - reached) / np.maximum(1.0 - decay, 1e-12), 0.0)
+            u = np.clip(u + step, u_lo, u_hi)
+        return np.where(self.has_state, u, np.clip(a_target, u_lo, u_hi))

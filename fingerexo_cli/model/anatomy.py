@@ -61,7 +61,8 @@ SEGMENT_INERTIA = {
 
 # --- Passive joint properties (paper §3.1: linear rotational spring and damper) ---------------------
 MCP_STIFFNESS_NM_PER_RAD = float(np.mean([0.033, 0.038, 0.047, 0.039]))  # [PMC7775510] mean, n = 4
-MCP_SPRINGREF_DEG = 33.2            # [YA] mean passive equilibrium, 55 young adults (16-44 deg)
+MCP_SPRINGREF_DEG = 33.2            # [YA] mean passive equilibrium, 55 young adults (16-44 deg); the
+                                    # joint's own reference is fitted so the whole finger rests there
 PIP_DIP_SPRINGREF_DEG = 0.0         # [ASSUMED] no source for PIP/DIP passive equilibrium
 DAMPING_RATIO = 0.5                 # [ASSUMED] facts §2 estimate zeta = 0.3-1
 # Moment arms used to scale MCP stiffness to PIP/DIP (facts §2 suggestion, [ASSUMED]):

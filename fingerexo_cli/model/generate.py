@@ -159,10 +159,11 @@ def _rod_inertial(mass: float, length: float, direction: np.ndarray, com: np.nda
 
 @dataclass
 class Fitted:
-    """Values fitted by :func:`write_models` (forearm distances, length ranges)."""
+    """Values fitted by :func:`write_models` (forearm distances, length ranges, MCP spring reference)."""
 
     forearm_distance_m: dict[str, float] = field(default_factory=dict)
     length_range_m: dict[str, tuple[float, float]] = field(default_factory=dict)
+    mcp_springref_deg: float | None = None
 
 
 def _path_points(muscle: str, geo: Geometry) -> list[tuple[str, np.ndarray | str]]:
@@ -198,6 +199,8 @@ def _flexor_pulley_radius(name: str, geo: Geometry) -> float:
 
 def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzbaur") -> str:
     passive = A.passive_joint_table()
+    if fitted.mcp_springref_deg is not None:
+        passive["mcp"]["springref_deg"] = fitted.mcp_springref_deg
     fpmax = A.fit_fpmax()
     misalignment_m = A.MISALIGNMENT_MM / 1000.0
     sites: dict[str, list[str]] = {b: [] for b in ("secondmc", *SEGMENTS)}
@@ -485,9 +488,37 @@ def fit_model_values(geo: Geometry) -> Fitted:
     return fitted
 
 
+def relaxed_posture_deg(model: mujoco.MjModel, gravity: bool, seconds: float = 6.0) -> dict[str, float]:
+    """Finger joint angles at rest with all actuators off (passive joints and muscles only)."""
+    saved = model.opt.gravity.copy()
+    if not gravity:
+        model.opt.gravity[:] = 0.0
+    data = mujoco.MjData(model)
+    for _ in range(int(seconds / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    model.opt.gravity[:] = saved
+    return {j.name: float(np.rad2deg(data.qpos[model.jnt_qposadr[model.joint(j.name).id]])) for j in A.FINGER_JOINTS}
+
+
+def fit_mcp_springref(geo: Geometry, fitted: Fitted) -> float:
+    """MCP joint spring reference such that the relaxed finger (joint springs + passive muscle forces,
+    no gravity) rests at the measured passive equilibrium [YA] 33.2 deg: the measurement is of the
+    whole finger's passive moment, so the joint's own reference is what remains after the muscles'."""
+    target = A.MCP_SPRINGREF_DEG
+    fitted.mcp_springref_deg = target
+    for _ in range(6):
+        model = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, with_exo=False))
+        error = relaxed_posture_deg(model, gravity=False)["mcp"] - target
+        if abs(error) < 0.05:
+            break
+        fitted.mcp_springref_deg -= error
+    return fitted.mcp_springref_deg
+
+
 def model_texts() -> dict[str, str]:
     geo = finger_geometry()
     fitted = fit_model_values(geo)
+    fit_mcp_springref(geo, fitted)
     return {"finger.xml": _mjcf(geo, fitted, with_exo=False), "finger_exo.xml": _mjcf(geo, fitted, with_exo=True)}
 
 
