@@ -2,6 +2,8 @@
 
 Rendering needs an OpenGL context without a window: with no ``DISPLAY`` this module selects
 ``MUJOCO_GL=osmesa`` (``apt-get install libosmesa6``) unless ``MUJOCO_GL`` is already set (e.g. ``egl``).
+MuJoCo reads ``MUJOCO_GL`` once, when it is first imported: if something imported mujoco before this
+module, set ``MUJOCO_GL`` in the environment before Python starts.
 The camera looks at the finger's geoms, not ``model.stat.center``: the muscle paths start at forearm
 sites about 0.3 m proximal, which would pull the centre and extent away from the 10 cm finger.
 """
@@ -11,8 +13,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
+MUJOCO_IMPORTED_EARLIER = "mujoco" in sys.modules  # then MUJOCO_GL set below comes too late
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
@@ -56,7 +60,10 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:
         gl = os.environ.get("MUJOCO_GL", "unset")
-        raise FingerexoError(f"cannot create the renderer (MUJOCO_GL={gl}: {_one_line(exc)}); {GL_HINT}") from None
+        late = (" (mujoco was imported before fingerexo_cli.render: export MUJOCO_GL before starting Python)"
+                if MUJOCO_IMPORTED_EARLIER else "")
+        raise FingerexoError(f"cannot create the renderer (MUJOCO_GL={gl}: {_one_line(exc)}); "
+                             f"{GL_HINT}{late}") from None
 
 
 def scene_option() -> mujoco.MjvOption:
@@ -145,7 +152,7 @@ def render_animation(model_path: Path, series_path: Path, out: Path, width: int,
     unknown = [name for name in columns if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) < 0]
     if unknown:
         raise ModelError(f"{model_path}: no joint {', '.join(unknown)} (named in {series_path} q_rad)")
-    # One frame per 1/fps seconds: the sample nearest each frame time.
+    # One frame per 1/fps seconds: the first sample at or after each frame time.
     frame_times = np.arange(time_s[0], time_s[-1] + 1e-9, 1.0 / fps)
     rows = np.clip(np.searchsorted(time_s, frame_times), 0, time_s.size - 1)
 

@@ -1,11 +1,15 @@
-"""Offscreen still of the coupled model: a real picture, or a skip where there is no OpenGL."""
+"""Offscreen still of the coupled model: a real picture, or a skip where there is no OpenGL.
 
+The render runs in a fresh interpreter (the CLI): MuJoCo picks its OpenGL backend from MUJOCO_GL when
+it is first imported, and other test modules import mujoco before this one.
+"""
+
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-from fingerexo_cli.errors import FingerexoError
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "finger_exo.xml"
 
@@ -13,16 +17,12 @@ MODEL = Path(__file__).resolve().parents[1] / "models" / "finger_exo.xml"
 def test_render_still_writes_a_nonuniform_png(tmp_path):
     from PIL import Image
 
-    from fingerexo_cli import render
-
-    model = render.load_model(MODEL)
-    try:
-        render.make_renderer(model, 64, 48).close()
-    except FingerexoError as exc:
-        pytest.skip(f"no offscreen OpenGL renderer: {exc}")
-
     out = tmp_path / "finger_exo.png"
-    render.render_still(MODEL, out, 160, 120)
+    proc = subprocess.run([sys.executable, "-m", "fingerexo_cli.cli", "render", str(MODEL), "--out", str(out),
+                           "--width", "160", "--height", "120"], capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0 and "cannot create the renderer" in proc.stderr:
+        pytest.skip(f"no offscreen OpenGL renderer: {proc.stderr.strip()}")
+    assert proc.returncode == 0, proc.stderr
     assert out.is_file()
     pixels = np.asarray(Image.open(out))
     assert pixels.shape[:2] == (120, 160)

@@ -141,10 +141,14 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights,
                              cost, var_scale, u_lo, u_hi, r_lo, r_hi)
 
-    start = time.perf_counter()
+    clock = time.perf_counter
+    t_mujoco = t_qp = t_lin = 0.0
+    start = clock()
     k_done = 0
     for k in range(n_steps):
+        t0 = clock()
         mujoco.mj_step1(m, data)
+        t_mujoco += clock() - t0
         traj.qpos[k] = data.qpos
         traj.qvel[k] = data.qvel
         traj.act[k] = data.act
@@ -160,13 +164,17 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
             traj.reason = f"tracking error {np.rad2deg(worst):.1f} deg at {j} exceeds {cmc.error_limit_deg:g} deg at t = {traj.time_s[k]:.3f} s"
             break
 
+        t0 = clock()
         lin.linearize(data)
+        t_lin += clock() - t0
         qdd_des = ref_qdd_all[k] + cmc.kv * (ref_qd_all[k] - data.qvel[dofs]) + cmc.kp * (ref_q_all[k] - data.qpos[qadr])
         gain = lin.qacc_per_unit[x_ids][:, dofs].T * var_scale
         rhs = qdd_des - lin.qacc0[dofs]
         a0 = dyn.current(data)
         a_lo, a_hi = dyn.reachable(a0, u_lo, u_hi)
+        t0 = clock()
         result = qp.solve(gain, rhs, np.concatenate([a_lo, r_lo]), np.concatenate([a_hi, r_hi]), weights, cost)
+        t_qp += clock() - t0
         if not result.ok:
             traj.status, traj.reason = "infeasible", f"QP {result.status} at t = {traj.time_s[k]:.3f} s"
             break
@@ -176,17 +184,22 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         traj.qacc_error[k] = result.error
         traj.bound_active[k, muscles] = bound_limits & ((u >= u_hi - 1e-9) & (u_hi < 1.0) | (u <= u_lo + 1e-9) & (u_lo > 0.0))
 
+        t0 = clock()
         mujoco.mj_step2(m, data)
+        t_mujoco += clock() - t0
         traj.ctrl[k] = data.ctrl
         traj.actuator_force[k] = data.actuator_force
         traj.qfrc_actuator[k] = data.qfrc_actuator
         traj.activation[k] = data.ctrl
         traj.activation[k, muscles] = a0
         traj.active_force[k] = lin.force_per_unit * traj.activation[k]
+        t0 = clock()
         for _ in range(n_sub - 1):
             mujoco.mj_step(m, data)
+        t_mujoco += clock() - t0
         k_done = k + 1
-    traj.wall_s = time.perf_counter() - start
+    traj.wall_s = clock() - start
+    traj.extras["timing_s"] = np.array([t_mujoco, t_qp, t_lin, traj.wall_s - t_mujoco - t_qp - t_lin])
     if traj.status != "ok":
         _truncate(traj, k_done)
         traj.t_end_s = float(k_done * interval)

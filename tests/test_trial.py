@@ -1,0 +1,117 @@
+"""Healthy-trial physics, determinism, time-step convergence, stiffness trends, generality."""
+
+import numpy as np
+import pytest
+
+from fingerexo_cli.spec.load import load_trial
+from fingerexo_cli.spec.schema import TrialSpec
+from fingerexo_cli.trial import run_trial
+from tests.conftest import CONFIGS, shared_path
+
+EXOTENDONS = ("TFD", "TFP", "TE")
+MUSCLES = ("FDSI", "FDPI", "EDCI", "EIP")
+
+
+def _trial(path="healthy.yaml", overrides=()):
+    return run_trial(load_trial(CONFIGS / path, list(overrides)), want_series=False).metrics
+
+
+def test_healthy_trial_tracks_within_bounds(healthy_result):
+    m = healthy_result.metrics
+    assert m["status"] == "ok", m["reason"]
+    for joint in ("mcp", "pip", "dip"):
+        assert m[f"rms_deg_{joint}"] <= 2.5, joint        # paper's CMC: 2.20, 1.24, 0.55 deg
+    assert m["reserve_ratio"] <= 0.1
+    device = sum(m[f"mean_force_N_{n}"] for n in EXOTENDONS)
+    muscles = sum(m[f"mean_force_N_{n}"] for n in MUSCLES)
+    assert device > muscles, "the exotendons carry most of the force (paper §4.2.3)"
+    assert all(m[f"mean_force_N_{n}"] >= 0 for n in EXOTENDONS + MUSCLES)
+
+
+def test_healthy_series_are_finite_and_consistent(healthy_result):
+    s = healthy_result.series
+    n = len(s["time_s"])
+    assert n == 400
+    for key, value in s.items():
+        assert np.all(np.isfinite(value)), key
+        assert value.shape[0] == n, key
+    assert np.all(s["force_N"][:, :4] >= 0)      # muscles pull
+    assert s["joint_reaction_N"].shape == (n, 3, 3)
+
+
+def test_same_spec_twice_gives_identical_arrays():
+    spec = load_trial(CONFIGS / "healthy.yaml", ["trajectory.duration_s=1.0"])
+    a, b = run_trial(spec), run_trial(spec)
+    for key in a.series:
+        np.testing.assert_array_equal(a.series[key], b.series[key])
+    for key, value in a.metrics.items():
+        if key not in ("wall_s", "build_s"):
+            assert value == b.metrics[key] or (value != value and b.metrics[key] != b.metrics[key]), key
+
+
+def test_halving_the_time_step_changes_healthy_metrics_by_under_2_percent(healthy_result):
+    fine = _trial(overrides=["cmc.timestep_s=0.0005"])
+    coarse = healthy_result.metrics
+    for key in ("joint_reaction_N", "mean_force_N_TE", "mean_force_N_TFD", "mean_force_N_FDSI",
+                "exo_angle_metric_deg"):
+        assert fine[key] == pytest.approx(coarse[key], rel=0.02), key
+    # tracking errors are small numbers: compare them on the scale of the motion (75 deg)
+    for joint in ("mcp", "pip", "dip"):
+        assert abs(fine[f"rms_deg_{joint}"] - coarse[f"rms_deg_{joint}"]) < 0.02 * 75.0
+
+
+LOW = ["k1=250", "k2=275", "k3=500", "k4=600"]
+HIGH = ["k1=800", "k2=900", "k3=1000", "k4=1100"]
+
+
+@pytest.fixture(scope="module")
+def stiffness_pair():
+    return _trial(overrides=LOW), _trial(overrides=HIGH)
+
+
+def test_high_stiffness_lowers_the_exoskeleton_angle_metric(stiffness_pair):
+    low, high = stiffness_pair
+    assert low["status"] == high["status"] == "ok"
+    assert high["exo_angle_metric_deg"] < low["exo_angle_metric_deg"]
+    assert high["peak_spring_force_N_k3"] > low["peak_spring_force_N_k3"]
+
+
+@pytest.mark.xfail(strict=True, reason="model departs from the paper (Figs 12-13): the exo links rock "
+                   "freely on their straps, so stiffer springs mostly load k3/k4 at the base and do not "
+                   "raise the exotendon forces or the finger joint reactions; see the issue note")
+def test_high_stiffness_raises_exotendon_forces_and_joint_reactions(stiffness_pair):
+    low, high = stiffness_pair
+    assert sum(high[f"mean_force_N_{n}"] for n in EXOTENDONS) > sum(low[f"mean_force_N_{n}"] for n in EXOTENDONS)
+    assert high["joint_reaction_N"] > low["joint_reaction_N"]
+
+
+def test_zero_misalignment_removes_spring_forces_and_their_trends():
+    low = _trial(overrides=LOW + ["misalignment_mm=0"])
+    high = _trial(overrides=HIGH + ["misalignment_mm=0"])
+    for k in ("k1", "k2", "k3", "k4"):
+        assert low[f"peak_spring_force_N_{k}"] < 0.01 and high[f"peak_spring_force_N_{k}"] < 0.01
+    for key in ("joint_reaction_N", "mean_force_N_TE", "exo_angle_metric_deg"):
+        assert high[key] == pytest.approx(low[key], rel=0.01, abs=1e-3), key
+
+
+def test_cmc_tracks_a_sinusoid_on_myosuite_finger():
+    model = shared_path("external", "myofinger", "finger", "myofinger_v0.xml")
+    spec = TrialSpec.model_validate({
+        "model": str(model),
+        "trajectory": {"duration_s": 4, "frequency_hz": 0.25, "coupled": {}, "held_deg": {"IFadb": 0},
+                       "joints": {"IFmcp": {"amplitude_deg": 20, "offset_deg": 20},
+                                  "IFpip": {"amplitude_deg": 20, "offset_deg": 25},
+                                  "IFdip": {"amplitude_deg": 15, "offset_deg": 20}}},
+        "cmc": {"weights": {"IFadb": 1000, "IFmcp": 1000, "IFpip": 1000, "IFdip": 1000}, "reserve_torque_Nm": 1.0},
+        "exotendons": []})
+    metrics = run_trial(spec, want_series=False).metrics
+    assert metrics["status"] == "ok", metrics["reason"]
+    for joint in ("IFmcp", "IFpip", "IFdip"):
+        assert metrics[f"rms_deg_{joint}"] <= 2.0, joint
+    assert metrics["reserve_ratio"] <= 0.1
+
+
+def test_failed_tracking_is_a_status_not_an_exception():
+    metrics = _trial(overrides=["cmc.error_limit_deg=0.01"])
+    assert metrics["status"] == "infeasible"
+    assert "tracking error" in metrics["reason"] and metrics["sim_s"] < 4.0
