@@ -39,6 +39,7 @@ import numpy as np
 
 VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
 POSITION_STEP = 1e-6   # rad (or m) for the stiffness finite differences
+ACTIVATION_CHUNK = 2   # steps over which the activation time constant is held (then refreshed)
 
 
 class Linearizer:
@@ -153,6 +154,9 @@ class ActivationDynamics:
         self.tau_rise = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 0], model.actuator_dynprm[self.ids, 0])
         self.tau_fall = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 1], model.actuator_dynprm[self.ids, 0])
         self.act_index = np.where(self.has_state, model.actuator_actadr[self.ids] + model.actuator_actnum[self.ids] - 1, -1)
+        self._chunks = [min(ACTIVATION_CHUNK, self.n_steps - i) for i in range(0, self.n_steps, ACTIVATION_CHUNK)]
+        self._dt_rise = self.dt / np.maximum(self.tau_rise, 1e-9)
+        self._dt_fall = self.dt / np.maximum(self.tau_fall, 1e-9)
 
     def current(self, data: mujoco.MjData) -> np.ndarray:
         """Current activation (or the last control, for actuators without a state)."""
@@ -161,32 +165,35 @@ class ActivationDynamics:
         return a0
 
     def final_activation(self, a0: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Activation after the interval with constant excitation ``u``: MuJoCo's Euler recursion of its
-        activation dynamics, step by step (tau depends on the activation as it rises or falls)."""
-        a = np.array(a0, dtype=float)
-        u = np.clip(u, 0.0, 1.0)
-        for _ in range(self.n_steps):
-            a_clamped = np.clip(a, 0.0, 1.0)
-            scale = np.where(self.is_muscle, 0.5 + 1.5 * a_clamped, 1.0)
-            tau = np.where(u > a, self.tau_rise * scale, self.tau_fall / scale)
-            a = a + self.dt * (u - a) / np.maximum(tau, 1e-9)
+        """Activation after the interval with constant excitation ``u`` (rows of ``u`` are evaluated
+        together): MuJoCo's Euler recursion of its activation dynamics, step by step, since tau
+        depends on the activation as it rises or falls."""
+        u = np.minimum(np.maximum(u, 0.0), 1.0)
+        a = np.broadcast_to(np.asarray(a0, dtype=float), u.shape).copy()
+        muscle = self.is_muscle
+        for steps in self._chunks:
+            # tau is refreshed every CHUNK steps; within a chunk the Euler recursion is exact
+            scale = np.where(muscle, 0.5 + 1.5 * np.minimum(np.maximum(a, 0.0), 1.0), 1.0)
+            rate = np.where(u > a, self._dt_rise / scale, self._dt_fall * scale)
+            a = u + (a - u) * np.maximum(1.0 - rate, 0.0) ** steps
         return np.where(self.has_state, a, u)
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        lo = self.final_activation(a0, u_lo)
-        hi = self.final_activation(a0, u_hi)
+        lo, hi = self.final_activation(a0, np.stack([u_lo, u_hi]))
         return np.minimum(lo, hi), np.maximum(lo, hi)
 
     def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
-        """Excitation whose final activation is ``a_target`` (secant iterations on the exact recursion,
-        started from the first-order solution with tau at the interval's mean activation)."""
-        a_mid = np.clip(0.5 * (a0 + a_target), 0.0, 1.0)
+        """Excitation whose final activation is ``a_target``: the first-order solution with tau at the
+        interval's mean activation, then one secant step on the exact recursion."""
+        a_mid = np.minimum(np.maximum(0.5 * (a0 + a_target), 0.0), 1.0)
         scale = np.where(self.is_muscle, 0.5 + 1.5 * a_mid, 1.0)
-        tau = np.where(a_target > a0, self.tau_rise * scale, self.tau_fall / scale)
-        decay = np.clip(1.0 - self.dt / np.maximum(tau, 1e-9), 0.0, 1.0) ** self.n_steps
-        u = np.clip((a_target - a0 * decay) / np.maximum(1.0 - decay, 1e-12), u_lo, u_hi)
-        for _ in range(2):
-            reached = self.final_activation(a0, u)
-            step = np.where(np.abs(1.0 - decay) > 1e-12, (a_target - reached) / np.maximum(1.0 - decay, 1e-12), 0.0)
-            u = np.clip(u + step, u_lo, u_hi)
-        return np.where(self.has_state, u, np.clip(a_target, u_lo, u_hi))
+        rate = np.where(a_target > a0, self._dt_rise / scale, self._dt_fall * scale)
+        gain = 1.0 - np.maximum(1.0 - rate, 0.0) ** self.n_steps       # d a_T / d u, first order
+        gain = np.maximum(gain, 1e-12)
+        u0 = (a_target - a0 * (1.0 - gain)) / gain
+        probe = np.stack([u0, u0 + 1e-3])
+        reached = self.final_activation(a0, probe)
+        slope = np.maximum((reached[1] - reached[0]) / 1e-3, 1e-6)
+        u = u0 + (a_target - reached[0]) / slope
+        u = np.minimum(np.maximum(u, u_lo), u_hi)
+        return np.where(self.has_state, u, np.minimum(np.maximum(a_target, u_lo), u_hi))

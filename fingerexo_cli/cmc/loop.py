@@ -141,6 +141,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights,
                              cost, var_scale, u_lo, u_hi, r_lo, r_hi)
 
+    gain_index = np.ix_(x_ids, dofs)
     clock = time.perf_counter
     t_mujoco = t_qp = t_lin = 0.0
     start = clock()
@@ -168,7 +169,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         lin.linearize(data)
         t_lin += clock() - t0
         qdd_des = ref_qdd_all[k] + cmc.kv * (ref_qd_all[k] - data.qvel[dofs]) + cmc.kp * (ref_q_all[k] - data.qpos[qadr])
-        gain = lin.qacc_per_unit[x_ids][:, dofs].T * var_scale
+        gain = lin.qacc_per_unit[gain_index].T * var_scale
         rhs = qdd_des - lin.qacc0[dofs]
         a0 = dyn.current(data)
         a_lo, a_hi = dyn.reachable(a0, u_lo, u_hi)
