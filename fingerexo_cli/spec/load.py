@@ -101,3 +101,10 @@ def load_trial(path: Path, overrides: list[str] | None = None) -> TrialSpec:
     path = Path(path)
     data = apply_overrides(read_yaml(path), overrides or [])
     return trial_from_dict(data, path, path.parent)
+
+
+def read_trial_dict(path: Path, overrides: list[str] | None = None) -> dict[str, Any]:
+    """A trial YAML as a mapping with relative paths resolved (for studies that edit it before
+    validation); validate it with :func:`trial_from_dict`."""
+    path = Path(path)
+    return resolve_paths(apply_overrides(read_yaml(path), overrides or []), path.parent)
