@@ -46,7 +46,8 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
     except Exception as exc:  # a numerical failure in post-processing is a result, not a crash
         metrics.update(status="error", reason=f"metrics failed: {exc!r}; {traceback.format_exc(limit=1)}")
         replayed, joints = {}, []
-    metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s))
+    metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s),
+                   qp_suboptimal_steps=int(traj.extras.get("qp_suboptimal_steps", 0)))
     result = TrialResult(metrics=metrics)
     if want_series:
         result.series, result.attrs = trial_series(built, traj, replayed, joints)

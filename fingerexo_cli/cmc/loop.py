@@ -144,6 +144,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     gain_index = np.ix_(x_ids, dofs)
     clock = time.perf_counter
     t_mujoco = t_qp = t_lin = 0.0
+    n_suboptimal = 0
     start = clock()
     k_done = 0
     for k in range(n_steps):
@@ -179,6 +180,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         if not result.ok:
             traj.status, traj.reason = "infeasible", f"QP {result.status} at t = {traj.time_s[k]:.3f} s"
             break
+        n_suboptimal += result.suboptimal
         u = dyn.excitation(a0, result.x[:n_mus], u_lo, u_hi)
         data.ctrl[muscles] = u
         data.ctrl[reserves] = result.x[n_mus:] / r_gear
@@ -200,6 +202,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         t_mujoco += clock() - t0
         k_done = k + 1
     traj.wall_s = clock() - start
+    traj.extras["qp_suboptimal_steps"] = np.array(n_suboptimal)
     traj.extras["timing_s"] = np.array([t_mujoco, t_qp, t_lin, traj.wall_s - t_mujoco - t_qp - t_lin])
     if traj.status != "ok":
         _truncate(traj, k_done)

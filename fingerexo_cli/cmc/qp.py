@@ -24,6 +24,11 @@ import scipy.sparse as sp
 OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000,
                      warm_starting=True, adaptive_rho=True, check_termination=10)
 SOLVED = {"solved", "solved inaccurate"}
+# ADMM that runs out of iterations has a usable point when the constraints are met: with the slow
+# target any activation inside its bounds is feasible (the tracking rows are soft, e absorbs the
+# rest), so the iterate clipped to the bounds is used; with the fast target only if the primal
+# residual (scaled row units) is below PRIMAL_FEASIBLE. Such steps are counted (``suboptimal``).
+PRIMAL_FEASIBLE = 1e-6
 
 
 @dataclass
@@ -32,6 +37,7 @@ class QPResult:
     error: np.ndarray     # acceleration error e per tracked joint, rad/s^2
     status: str
     ok: bool
+    suboptimal: bool = False
 
 
 class TrackingQP:
@@ -79,6 +85,12 @@ class TrackingQP:
                             l=self._lower, u=self._upper)
         result = self._solver.solve(raise_error=False)
         status = str(result.info.status)
-        ok = status in SOLVED and result.x is not None and np.all(np.isfinite(result.x))
-        z = result.x if ok else np.full(n_x + n_t, np.nan)
-        return QPResult(x=z[:n_x].copy(), error=z[n_x:] * scale, status=status, ok=ok)
+        finite = result.x is not None and np.all(np.isfinite(result.x))
+        suboptimal = finite and status == "maximum iterations reached" and (
+            not self.fast or result.info.prim_res < PRIMAL_FEASIBLE)
+        ok = finite and (status in SOLVED or suboptimal)
+        if not ok:
+            return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan), status=status, ok=False)
+        x = np.clip(result.x[:n_x], x_lo, x_hi)
+        error = rhs - gain @ x
+        return QPResult(x=x, error=error, status=status, ok=True, suboptimal=suboptimal)
