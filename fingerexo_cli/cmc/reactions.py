@@ -21,20 +21,26 @@ from fingerexo_cli.model.build import BuiltModel
 
 
 class TendonForces:
-    """Cartesian forces that each spatial tendon's tension applies to the bodies along its path."""
+    """Cartesian forces that each spatial tendon's tension applies to the bodies along its path.
+
+    Vectorised over all tendons' path points: a point is a site (its body from the model's wrap list,
+    in order), a wrap tangent point (the wrap geom's body) or a pulley marker (splits the path). Every
+    straight segment between points on different bodies pulls both ends towards each other.
+    """
 
     def __init__(self, model: mujoco.MjModel):
         self.model = model
-        self.site_bodies = []
+        site_bodies, self.site_offset = [], np.zeros(model.ntendon, dtype=int)
+        spatial = np.zeros(model.ntendon, dtype=bool)
         for t in range(model.ntendon):
             adr, num = model.tendon_adr[t], model.tendon_num[t]
             kinds = model.wrap_type[adr:adr + num]
             ids = model.wrap_objid[adr:adr + num]
-            self.site_bodies.append([int(model.site_bodyid[i]) for k, i in zip(kinds, ids)
-                                     if k == int(mujoco.mjtWrap.mjWRAP_SITE)])
-        self.is_spatial = model.tendon_num > 0
-        self.is_spatial &= np.array([int(model.wrap_type[model.tendon_adr[t]]) != int(mujoco.mjtWrap.mjWRAP_JOINT)
-                                     for t in range(model.ntendon)], dtype=bool)
+            self.site_offset[t] = len(site_bodies)
+            site_bodies += [int(model.site_bodyid[i]) for k, i in zip(kinds, ids) if k == int(mujoco.mjtWrap.mjWRAP_SITE)]
+            spatial[t] = num > 0 and int(kinds[0]) != int(mujoco.mjtWrap.mjWRAP_JOINT)
+        self.site_bodies = np.array(site_bodies + [0], dtype=int)
+        self.spatial = spatial
         self.actuator_on_tendon = [np.where((model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_TENDON))
                                             & (model.actuator_trnid[:, 0] == t))[0] for t in range(model.ntendon)]
 
@@ -44,34 +50,33 @@ class TendonForces:
         for t, acts in enumerate(self.actuator_on_tendon):
             if acts.size:
                 tension[t] -= float(data.actuator_force[acts] @ m.actuator_gear[acts, 0])
-        return tension
+        return np.where(self.spatial, tension, 0.0)
 
     def body_forces(self, data: mujoco.MjData, tension: np.ndarray) -> np.ndarray:
-        forces = np.zeros((self.model.nbody, 3))
-        points = data.wrap_xpos.reshape(-1, 3)
-        objects = data.wrap_obj.ravel()
-        for t in np.nonzero(self.is_spatial & (tension != 0.0))[0]:
-            adr, num = data.ten_wrapadr[t], data.ten_wrapnum[t]
-            sites = iter(self.site_bodies[t])
-            bodies = []
-            for obj in objects[adr:adr + num]:
-                if obj == -1:
-                    bodies.append(next(sites))
-                elif obj >= 0:
-                    bodies.append(int(self.model.geom_bodyid[obj]))
-                else:
-                    bodies.append(-1)     # pulley: the path is split here
-            pts = points[adr:adr + num]
-            for i in range(num - 1):
-                if bodies[i] < 0 or bodies[i + 1] < 0 or bodies[i] == bodies[i + 1]:
-                    continue
-                seg = pts[i + 1] - pts[i]
-                length = np.linalg.norm(seg)
-                if length < 1e-12:
-                    continue
-                pull = tension[t] * seg / length
-                forces[bodies[i]] += pull
-                forces[bodies[i + 1]] -= pull
+        m = self.model
+        forces = np.zeros((m.nbody, 3))
+        counts = data.ten_wrapnum
+        total = int(counts.sum())
+        if total < 2:
+            return forces
+        order = np.concatenate([np.arange(a, a + n) for a, n in zip(data.ten_wrapadr, counts)])
+        tendon = np.repeat(np.arange(m.ntendon), counts)
+        points = data.wrap_xpos.reshape(-1, 3)[order]
+        objects = data.wrap_obj.ravel()[order]
+        is_site = objects == -1
+        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        site_rank = np.cumsum(is_site) - 1
+        site_rank -= np.repeat(np.r_[0, np.cumsum(is_site)[starts[1:] - 1]] if m.ntendon > 1 else [0], counts)
+        body = np.where(is_site, self.site_bodies[np.minimum(self.site_offset[tendon] + site_rank, len(self.site_bodies) - 1)],
+                        np.where(objects >= 0, m.geom_bodyid[np.maximum(objects, 0)], -1))
+        b0, b1 = body[:-1], body[1:]
+        valid = (tendon[:-1] == tendon[1:]) & (b0 >= 0) & (b1 >= 0) & (b0 != b1)
+        seg = points[1:] - points[:-1]
+        length = np.linalg.norm(seg, axis=1)
+        valid &= length > 1e-12
+        pull = (tension[tendon[:-1]] / np.where(valid, length, 1.0))[:, None] * seg
+        np.add.at(forces, b0[valid], pull[valid])
+        np.subtract.at(forces, b1[valid], pull[valid])
         return forces
 
 
