@@ -162,6 +162,8 @@ EXOTENDON_PULLEYS_M = {
     "TE": {"proxph": 0.012, "midph": 0.006, "distph": 0.004},
 }
 EXOTENDON_SIDE = {"TFD": 1.0, "TFP": 1.0, "TE": -1.0}
+EXOTENDON_GUIDES_ON = "cuffs"      # [ASSUMED] guides on the cuffs; "links" puts them on the rocking exo links (the
+                                   # healthy CMC then loses DIP at ~1.2 s: see the issue note)
 EXOTENDON_GUIDE_HEIGHT_M = 0.002   # [ASSUMED] guides beside the phalanx, 2 mm off the bone axis
 EXOTENDON_GUIDE_CLEARANCE_M = 0.005  # [ASSUMED] guide distance from a pulley's rim along the phalanx
 EXOTENDON_OPERATING_RANGE = (0.75, 1.25)  # [ASSUMED] normalised length over the finger's ROM

@@ -386,6 +386,13 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
     # the distal segment's frame (frames are parallel at q = 0).
     h = A.EXOTENDON_GUIDE_HEIGHT_M
     clearance = A.EXOTENDON_GUIDE_CLEARANCE_M
+    on_links = A.EXOTENDON_GUIDES_ON == "links"
+
+    def guide_list(seg):
+        return exo_sites[seg] if on_links else cuff_sites[seg]
+
+    def guide_origin(seg):
+        return strap[seg] if on_links else np.zeros(3)
     parent_of = {"proxph": "secondmc", "midph": "proxph", "distph": "midph"}
     paths = {}
     for tendon, pulleys in A.EXOTENDON_PULLEYS_M.items():
@@ -398,8 +405,11 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
             u, n, o = geo.long_axis[seg], geo.dorsal[seg], geo.joint_pos[seg]
             parent = parent_of[seg]
             if k == 0:
-                parent_sites = sites["secondmc"] if parent == "secondmc" else cuff_sites[parent]
-                parent_sites.append(f'<site name="{tendon}_{seg}_in" pos="{_v(o - (radius + clearance) * u + side * h * n)}" class="exo_pt"/>')
+                pos = o - (radius + clearance) * u + side * h * n
+                if parent == "secondmc":
+                    sites["secondmc"].append(f'<site name="{tendon}_{seg}_in" pos="{_v(pos)}" class="exo_pt"/>')
+                else:
+                    guide_list(parent).append(f'<site name="{tendon}_{seg}_in" pos="{_v(pos - guide_origin(parent))}" class="exo_pt"/>')
                 elements.append(f'<site site="{tendon}_{seg}_in"/>')
             wrap_geoms[parent].append(
                 f'<geom name="{tendon}_pulley_{seg}" type="cylinder" size="{radius:g} 0.004" pos="{_v(o)}" '
@@ -407,7 +417,7 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
             sites[parent].append(f'<site name="{tendon}_pulley_{seg}_side" pos="{_v(o + side * (radius + 0.003) * n)}" class="wrapside"/>')
             last = k + 1 == len(crossed)
             along = (radius + clearance) if last else 0.5 * geo.length[seg]
-            cuff_sites[seg].append(f'<site name="{tendon}_{seg}_out" pos="{_v(along * u + side * h * n)}" class="exo_pt"/>')
+            guide_list(seg).append(f'<site name="{tendon}_{seg}_out" pos="{_v(along * u + side * h * n - guide_origin(seg))}" class="exo_pt"/>')
             elements += [f'<geom geom="{tendon}_pulley_{seg}" sidesite="{tendon}_pulley_{seg}_side"/>',
                          f'<site site="{tendon}_{seg}_out"/>']
         paths[tendon] = "\n      ".join(elements)
