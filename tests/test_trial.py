@@ -115,3 +115,14 @@ def test_failed_tracking_is_a_status_not_an_exception():
     metrics = _trial(overrides=["cmc.error_limit_deg=0.01"])
     assert metrics["status"] == "infeasible"
     assert "tracking error" in metrics["reason"] and metrics["sim_s"] < 4.0
+
+
+def test_fast_target_agrees_with_the_slow_target_at_the_papers_weights(healthy_result):
+    """With w_fin = 1000 the slow target's acceleration error is ~1e-10 of the finger's accelerations,
+    so Eq. (3) and the equality ("fast") target give the same trial."""
+    fast = _trial(overrides=["cmc.target=fast"])
+    slow = healthy_result.metrics
+    assert fast["status"] == "ok"
+    for joint in ("mcp", "pip", "dip"):
+        assert fast[f"rms_deg_{joint}"] == pytest.approx(slow[f"rms_deg_{joint}"], abs=0.05)
+    assert fast["joint_reaction_N"] == pytest.approx(slow["joint_reaction_N"], rel=0.02)

@@ -121,7 +121,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     n_steps = max(1, int(round(duration_s / interval)))
     lin = Linearizer(m, horizon_s=interval)
     dyn = ActivationDynamics(m, muscles, interval)
-    qp = TrackingQP(n_x, n_t, fast=(cmc.target == "fast"))
+    qp = TrackingQP(n_x, n_t, fast=(cmc.target == "fast"), hard=primary_mask)
     limit_rad = np.deg2rad(cmc.error_limit_deg)
 
     traj = Trajectory(

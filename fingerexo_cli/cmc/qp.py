@@ -8,7 +8,9 @@ e_hat_j = e_j / s_j the scaled acceleration error of tracked joint j, e = qdd* -
 
 with G the acceleration per unit x (rows: tracked joints). Each equality row is divided by
 s_j = max_i |G_ji| so that its entries are at most 1 (the accelerations of a finger are ~1e6 rad/s^2
-per unit activation); the cost of e_hat_j is then w_j s_j^2. The "fast" target fixes e = 0.
+per unit activation); the cost of e_hat_j is then w_j s_j^2. The "fast" target fixes e = 0 on the
+rows given as ``hard`` (the tracked finger joints; joints without an actuator of their own, such as
+the exoskeleton's rocking links, stay soft, or the equality could not be met).
 The sparsity pattern never changes: P is diagonal, A = [[I, 0], [G/s, I], [0, I]] with G dense.
 No MuJoCo here.
 """
@@ -41,8 +43,9 @@ class QPResult:
 
 
 class TrackingQP:
-    def __init__(self, n_x: int, n_t: int, fast: bool = False):
+    def __init__(self, n_x: int, n_t: int, fast: bool = False, hard: np.ndarray | None = None):
         self.n_x, self.n_t, self.fast = n_x, n_t, fast
+        hard = np.ones(n_t, dtype=bool) if hard is None else np.asarray(hard, dtype=bool)
         n = n_x + n_t
         p_pattern = sp.identity(n, format="csc")
         pattern = np.zeros((n_x + 2 * n_t, n))
@@ -57,7 +60,7 @@ class TrackingQP:
         self._p_diag = np.ones(n)
         self._lower = np.zeros(n_x + 2 * n_t)
         self._upper = np.zeros(n_x + 2 * n_t)
-        e_bound = 0.0 if fast else np.inf
+        e_bound = np.where(hard & fast, 0.0, np.inf)
         self._lower[n_x + n_t:] = -e_bound
         self._upper[n_x + n_t:] = e_bound
         self._solver = osqp.OSQP()
