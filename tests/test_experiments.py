@@ -82,3 +82,23 @@ def test_iv_contracture_raises_fdsi_force_most_at_start_and_end(results):
 def test_v_more_recovery_gives_more_active_muscle_force(results):
     rows = {c["variant"]: c for c in results["recovery"].comparison}
     assert rows["recovery_85"]["active_muscle_force_N"] > rows["recovery_15"]["active_muscle_force_N"]
+
+
+def test_experiment_cli_writes_variant_table_and_rejects_unknown_names(tmp_path):
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from fingerexo_cli.cli import app
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["experiment", "hypertonicity", "--out", str(tmp_path / "h")])
+    assert result.exit_code == 0, result.output
+    table = pd.read_parquet(tmp_path / "h" / "metrics.parquet")
+    assert list(table["variant"]) == ["healthy", "hypertonicity"]
+    assert {"rms_deg_mcp", "mean_force_N_FDSI", "mean_excitation_TE", "status"} <= set(table.columns)
+    assert (tmp_path / "h" / "comparison.parquet").is_file()
+    bad = runner.invoke(app, ["experiment", "no_such_thing", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "no_such_thing" in bad.output and "allowed" in bad.output
+    assert not (tmp_path / "x").exists()
+    listed = runner.invoke(app, ["experiment", "--list"])
+    assert listed.exit_code == 0 and "weak_fdsi" in listed.output
