@@ -60,6 +60,37 @@ def run(config: Path = typer.Argument(..., help="trial YAML (model, k1-k4, traje
     console.print(_summary_table(metrics, f"{config.name} -> {out}"))
 
 
+@app.command()
+@clean_errors
+def experiment(name: Optional[str] = typer.Argument(None, help="experiment name (configs/experiments/NAME.yaml)"),
+               out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/experiments/NAME)"),
+               list_: bool = typer.Option(False, "--list", help="list the shipped experiments")):
+    """Run a virtual experiment: healthy baseline vs impaired variant(s), Eq. 7-9 table, hypothesis."""
+    from fingerexo_cli.experiments import HYPOTHESES, list_experiments, run_experiment
+
+    if list_ or name is None:
+        for item in list_experiments():
+            console.print(item)
+        return
+    out = out or REPO_ROOT / "results" / "experiments" / name
+    result = run_experiment(name, out)
+    table = Table(title=f"{name}: hypothesis ({result.hypothesis}) {HYPOTHESES[result.hypothesis]}")
+    columns = ("eq7_muscle_force_change_N", "eq7_muscle_force_change_pct", "eq7_exotendon_force_change_N",
+               "eq7_exotendon_force_change_pct", "eq8_muscle_excitation_change", "active_muscle_force_N",
+               "eq9_rms_deg_mcp", "eq9_rms_deg_pip", "eq9_rms_deg_dip", "bound_active_frac", "no_op", "status")
+    table.add_column("quantity")
+    for row in result.comparison:
+        table.add_column(row["variant"], justify="right")
+    for column in columns:
+        values = [row.get(column) for row in result.comparison]
+        table.add_row(column, *[f"{v:.4g}" if isinstance(v, float) else str(v) for v in values])
+    console.print(table)
+    verdict = "holds" if result.holds else "does NOT hold"
+    console.print(f"hypothesis ({result.hypothesis}) {verdict} on this model; results in {out}")
+    for note in result.notes:
+        console.print(f"note: {note}")
+
+
 @app.command("build-models")
 @clean_errors
 def build_models(out: Path = typer.Option(REPO_ROOT / "models", "--out", help="folder for the MJCF files")):
