@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import json
 import sys
+from enum import Enum
 from pathlib import Path
 from typing import Optional
 
@@ -11,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from fingerexo_cli.errors import FingerexoError
+from fingerexo_cli.errors import FingerexoError, SpecError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Virtual prototyping of a hand exoskeleton: coupled finger-exoskeleton MuJoCo model + CMC.")
@@ -51,12 +53,14 @@ def _summary_table(metrics: dict, title: str) -> Table:
 @clean_errors
 def run(config: Path = typer.Argument(..., help="trial YAML (model, k1-k4, trajectory, CMC settings)"),
         set_: list[str] = typer.Option([], "--set", help="override a field: KEY=VALUE (dotted keys)"),
-        out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)")):
-    """Run one CMC trial; write metrics.parquet, series.h5 and manifest.json."""
+        out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+        sto: bool = typer.Option(False, "--sto",
+                                 help="also write OpenSim states.sto, controls.sto, actuator_forces.sto")):
+    """Run one CMC trial; write metrics.parquet, series.h5 and manifest.json (--sto: OpenSim .sto too)."""
     from fingerexo_cli.runner import run_trial_to_folder
 
     out = out or REPO_ROOT / "results" / config.stem
-    metrics = run_trial_to_folder(config, set_, out)
+    metrics = run_trial_to_folder(config, set_, out, sto=sto)
     console.print(_summary_table(metrics, f"{config.name} -> {out}"))
 
 
@@ -115,6 +119,144 @@ def render(model: Path = typer.Argument(REPO_ROOT / "models" / "finger_exo.xml",
     else:
         render_animation(model, series, out, width, height)
     console.print(f"wrote {out}")
+
+
+@app.command("compare-opensim")
+@clean_errors
+def compare_opensim(config: Path = typer.Argument(..., help="trial YAML for our CMC (e.g. configs/arm26.yaml)"),
+                    opensim_setup: Path = typer.Option(..., "--opensim-setup", help="OpenSim CMCTool setup XML"),
+                    set_: list[str] = typer.Option([], "--set", help="override a field of CONFIG: KEY=VALUE"),
+                    out: Optional[Path] = typer.Option(
+                        None, "--out", help="output folder (default results/compare_opensim/<config name>)")):
+    """Run OpenSim's CMC (pip install "fingerexo[opensim]") and ours on the same motion; compare them."""
+    from fingerexo_cli.compare_opensim import compare_opensim as run_comparison
+
+    out = out or REPO_ROOT / "results" / "compare_opensim" / config.stem
+    result = run_comparison(config, opensim_setup, out, set_)
+    table = Table(title=f"OpenSim CMC vs fingerexo ({config.name}) -> {out}")
+    for column in ("quantity", "name", "OpenSim", "fingerexo", "RMS diff", "corr"):
+        table.add_column(column, justify="left" if column in ("quantity", "name") else "right",
+                         no_wrap=column != "quantity")
+    for row in result.rows:
+        cells = [row["opensim"], row["fingerexo"], row["rms_difference"], row["correlation"]]
+        unit = "" if row["unit"] in ("-", "x") else f" ({row['unit']})"
+        table.add_row(row["quantity"] + unit, row["name"], *["" if v != v else f"{v:.3g}" for v in cells])
+    console.print(table)
+    for note in result.notes:
+        console.print(f"note: {note}", markup=False, highlight=False, soft_wrap=True)
+
+
+class ExecutorName(str, Enum):
+    process = "process"
+    dask = "dask"
+    serial = "serial"
+
+
+class SeriesMode(str, Enum):
+    none = "none"
+    decimated = "decimated"
+    full = "full"
+
+
+class SchemaKind(str, Enum):
+    study = "study"
+    trial = "trial"
+
+
+@app.command()
+@clean_errors
+def sweep(config: Path = typer.Argument(..., help="study YAML (trial, sweep, pathology, series, time_limit_s)"),
+          workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel cases (default: CPU count)"),
+          out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+          resume: bool = typer.Option(False, "--resume", help="skip the cases already done in the output folder"),
+          executor: Optional[ExecutorName] = typer.Option(
+              None, "--executor", help="process pool (default), dask, or serial (dask with --scheduler)"),
+          scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
+          series: Optional[SeriesMode] = typer.Option(None, "--series", help="override the study's series setting")):
+    """Run every case of a study; write metrics.parquet, series.h5 and manifest.json."""
+    from fingerexo_cli.study import run_study
+
+    out = out or REPO_ROOT / "results" / config.stem
+    kind = executor.value if executor else ("dask" if scheduler else "process")
+    if scheduler and kind != "dask":
+        raise SpecError(f"--scheduler {scheduler}: needs --executor dask")
+    try:
+        summary = run_study(config, out, workers=workers, executor=kind, scheduler=scheduler, resume=resume,
+                            series=series.value if series else None, progress=True,
+                            log=lambda message: console.print(message, markup=False, highlight=False))
+    except KeyboardInterrupt:    # before the cases started (validation, cluster start-up) or a second Ctrl-C
+        err_console.print(f"interrupted; whatever finished is in {out}; continue with --resume", markup=False,
+                          highlight=False, soft_wrap=True)
+        raise typer.Exit(code=130)
+    counts = ", ".join(f"{n} {status}" for status, n in summary.counts.items())
+    if summary.interrupted:
+        err_console.print(f"interrupted: {summary.n_run} cases finished in this run ({counts}); "
+                          f"{summary.n_missing} of {summary.n_cases} not run; results flushed to {out}; "
+                          "continue with --resume", markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(code=130)
+    skipped = f", {summary.n_skipped} skipped (already done)" if summary.n_skipped else ""
+    console.print(f"{summary.n_cases} cases ({counts}){skipped} in {summary.wall_s:.1f} s -> {out}",
+                  markup=False, highlight=False, soft_wrap=True)
+
+
+@app.command()
+@clean_errors
+def validate(file: Path = typer.Argument(..., help="study or trial YAML")):
+    """Check a study or trial YAML without running it: 'ok: N cases', or one line naming file and field."""
+    from fingerexo_cli.spec.load import load_trial, read_yaml
+    from fingerexo_cli.spec.study import check_trial_against_model, is_study_dict, load_study
+
+    if is_study_dict(read_yaml(file)):
+        n = len(load_study(file).cases)
+    else:
+        check_trial_against_model(load_trial(file), str(file))
+        n = 1
+    console.print(f"ok: {n} case{'s' if n != 1 else ''}", markup=False, highlight=False)
+
+
+@app.command()
+@clean_errors
+def schema(kind: SchemaKind = typer.Option(SchemaKind.study, "--kind", help="study or trial")):
+    """Print the JSON Schema of a study or trial YAML."""
+    from fingerexo_cli.spec.study import study_json_schema, trial_json_schema
+
+    body = study_json_schema() if kind == SchemaKind.study else trial_json_schema()
+    typer.echo(json.dumps(body, indent=2))
+
+
+@app.command("moment-arms")
+@clean_errors
+def moment_arms(model: Path = typer.Argument(..., help="MJCF model"),
+                joint: Optional[str] = typer.Option(None, "--joint", help="sweep only this joint (default: all spanned)"),
+                out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/moment_arms/MODEL)"),
+                step: float = typer.Option(5.0, "--step", help="angle step, deg")):
+    """Moment arm (mm, + = flexion) of every tendon actuator over each joint's range: CSV + PNG."""
+    from fingerexo_cli.fidelity.workflow import moment_arm_tables
+
+    out = out or REPO_ROOT / "results" / "moment_arms" / model.stem
+    for path in moment_arm_tables(model, out, joint, step):
+        console.print(f"wrote {path}", markup=False, highlight=False)
+
+
+@app.command("fit-moment-arms")
+@clean_errors
+def fit_moment_arms(config: Path = typer.Argument(..., help="fit YAML (model, data CSVs, muscles/joints, eps)"),
+                    out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)")):
+    """Fit moment-arm data (2nd-order polynomials) and optimise the muscle paths to them (Eq. 2)."""
+    from fingerexo_cli.fidelity.workflow import fit_moment_arms as run_fit
+
+    out = out or REPO_ROOT / "results" / config.stem
+    outcome = run_fit(config, out)
+    table = Table(title=f"{config.name}: Eq. (2) path optimisation")
+    for column in ("muscle", "joint", "RMSE before (mm)", "RMSE after (mm)"):
+        table.add_column(column, justify="right" if "RMSE" in column else "left")
+    for row in outcome.summary:
+        table.add_row(row["muscle"], row["joint"], f"{row['rmse_before_mm']:.3f}", f"{row['rmse_after_mm']:.3f}")
+    console.print(table)
+    for path in outcome.files.values():
+        console.print(f"wrote {path}", markup=False, highlight=False)
+    console.print(f"fit run time: {outcome.run_time_s:.1f} s (optimiser {outcome.optimiser_s:.1f} s, "
+                  f"{outcome.n_evaluations} model evaluations)", markup=False, highlight=False)
 
 
 def main() -> None:  # pragma: no cover

@@ -6,6 +6,10 @@ Eq. (1) of Agarwal et al. 2016 per joint, with an offset so the motion can start
 
 The default ``phase_deg = -90`` gives theta = offset - amplitude cos(omega t): at rest at t = 0.
 Joints not given are held at a constant value (the exoskeleton's relative angles at 0).
+
+A trajectory with ``file`` set tracks an OpenSim motion (.mot/.sto) instead, prepared as OpenSim's CMC
+does (:func:`fingerexo_cli.opensim_io.motion_reference`: low-pass filter, radians, quintic splines),
+with its time range shifted to start at t = 0; ``held_deg`` joints are still held.
 """
 
 from __future__ import annotations
@@ -64,8 +68,42 @@ def sinusoid_reference(joints: dict[str, Sinusoid], coupled: dict[str, tuple[str
     return Reference(names, q_fn)
 
 
+def spline_reference(time: np.ndarray, q: dict[str, np.ndarray]) -> Reference:
+    """:class:`Reference` through sampled angles ``q[joint]`` (rad) at ``time`` (s): an interpolating
+    quintic spline per joint (cubic for 4-5 samples) whose derivatives give qd and qdd. Outside
+    ``time`` the splines extrapolate."""
+    from scipy.interpolate import make_interp_spline
+
+    time = np.asarray(time, dtype=float)
+    if len(time) < 4:
+        raise ValueError(f"a spline reference needs at least 4 samples, got {len(time)}")
+    degree = 5 if len(time) >= 6 else 3
+    splines = [make_interp_spline(time, np.asarray(values, dtype=float), k=degree) for values in q.values()]
+
+    def q_fn(t):
+        return (np.stack([s(t) for s in splines], axis=-1), np.stack([s(t, 1) for s in splines], axis=-1),
+                np.stack([s(t, 2) for s in splines], axis=-1))
+
+    return Reference(list(q), q_fn)
+
+
 def reference_from_spec(trajectory) -> Reference:
-    """Reference of a :class:`fingerexo_cli.spec.schema.Trajectory` (Eq. 1 joints, couplings, held)."""
+    """Reference of a :class:`fingerexo_cli.spec.schema.Trajectory`: Eq. 1 joints, couplings and held
+    joints, or, when ``trajectory.file`` is set, the file's motion (and the held joints)."""
+    if getattr(trajectory, "file", None):
+        from fingerexo_cli.opensim_io import motion_reference
+
+        motion = motion_reference(trajectory.file, trajectory.columns, trajectory.filter_hz,
+                                  trajectory.start_s, trajectory.end_s)
+        held = {name: np.deg2rad(value) for name, value in trajectory.held_deg.items()}
+        if not held:
+            return motion
+        overlap = [name for name in held if name in motion.joints]
+        if overlap:
+            from fingerexo_cli.errors import SpecError
+
+            raise SpecError(f"trajectory.held_deg: joints {overlap} are also in the motion file {trajectory.file}")
+        return _with_held(motion, held)
     omega = 2.0 * np.pi * trajectory.frequency_hz
     joints = {}
     for name, motion in trajectory.joints.items():
@@ -75,3 +113,18 @@ def reference_from_spec(trajectory) -> Reference:
     coupled = {name: (c.source, c.ratio) for name, c in trajectory.coupled.items()}
     held = {name: np.deg2rad(value) for name, value in trajectory.held_deg.items()}
     return sinusoid_reference(joints, coupled, held)
+
+
+def _with_held(reference: Reference, held: dict[str, float]) -> Reference:
+    """``reference`` plus joints held at constant values (rad)."""
+    names = reference.joints + list(held)
+    values = np.array(list(held.values()), dtype=float)
+
+    def q_fn(t):
+        q, qd, qdd = reference.evaluate(t)
+        shape = q.shape[:-1] + (len(values),)
+        return (np.concatenate([q, np.broadcast_to(values, shape)], axis=-1),
+                np.concatenate([qd, np.zeros(shape)], axis=-1),
+                np.concatenate([qdd, np.zeros(shape)], axis=-1))
+
+    return Reference(names, q_fn)

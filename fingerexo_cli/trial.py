@@ -35,12 +35,14 @@ def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
 def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -> TrialResult:
     built = build_model(spec, source=source)
     reference = reference_from_spec(spec.trajectory)
-    traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds)
+    device = make_device(spec)
+    traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds, device=device)
     metrics: dict[str, float | str] = {"status": traj.status, "reason": traj.reason}
     try:
         joints = reaction_joints(built, traj)
         replayed = replay(built, traj, joints)
         metrics.update(compute_metrics(built, traj, replayed, joints))
+        metrics.update(effort_metrics(built, traj, replayed))
     except FingerexoError:
         raise
     except Exception as exc:  # a numerical failure in post-processing is a result, not a crash
@@ -52,6 +54,31 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
     if want_series:
         result.series, result.attrs = trial_series(built, traj, replayed, joints)
     return result
+
+
+def make_device(spec: TrialSpec):
+    if spec.device is None:
+        return None
+    from fingerexo_cli.control import CONTROLLERS
+
+    gains = {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.device.gains.items()}
+    try:
+        return CONTROLLERS[spec.device.controller](rate_hz=spec.device.rate_hz, **gains)
+    except TypeError as exc:
+        from fingerexo_cli.errors import SpecError
+        raise SpecError(f"field 'device.gains': {spec.device.controller}: {exc}") from None
+
+
+def effort_metrics(built: BuiltModel, traj: Trajectory, replayed: dict) -> dict[str, float]:
+    """Device effort (exotendon work, peak power, mean total tension) and the patient's (mean excitation
+    of the muscles that are not the device's)."""
+    from fingerexo_cli.control.measures import effort
+
+    exo = built.exotendon_ids
+    patient = np.array([i for i in built.muscle_ids if i not in set(exo)], dtype=int)
+    tendons = built.model.actuator_trnid[exo, 0]
+    return effort(traj.time_s, -traj.actuator_force[:, exo], replayed["tendon_velocity_m_s"][:, tendons],
+                  traj.ctrl[:, patient] if patient.size else np.zeros((traj.n, 1)))
 
 
 def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):

@@ -1,8 +1,10 @@
 """Computed muscle control (Thelen & Anderson 2006, as in OpenSim's CMC) on a MuJoCo model.
 
 Each control interval T (default 10 ms), at time t:
-1. desired accelerations from PD feedback towards the reference at the end of the interval,
-   qdd* = qdd_ref(t+T) + kv (qd_ref(t+T) - qd(t)) + kp (q_ref(t+T) - q(t));
+1. desired accelerations for the end of the interval: the reference's acceleration there plus PD
+   feedback on the current errors, as OpenSim's CMC_Joint does,
+   qdd*(t+T) = qdd_ref(t+T) + kv (qd_ref(t) - qd(t)) + kp (q_ref(t) - q(t))
+   (errors taken against the reference at t+T would lead the motion by T qd: 1.5 deg at the elbow);
 2. static optimisation (Eq. 3, :mod:`qp`) over activations reachable within T from the current ones,
    with the forces linear in activation at the current fibre length and velocity (:mod:`dynamics`);
 3. excitations that reach those activations over T (inverted activation dynamics);
@@ -84,7 +86,7 @@ def set_initial_state(built: BuiltModel, data: mujoco.MjData, reference: Referen
 
 def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_s: float,
             excitation_bounds: dict[str, tuple[float, float]] | None = None,
-            fixed_controls: dict[int, float] | None = None) -> Trajectory:
+            device=None) -> Trajectory:
     """Track ``reference`` for ``duration_s``; returns the :class:`Trajectory` (status inside)."""
     m = built.model
     data = mujoco.MjData(m)
@@ -103,12 +105,6 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     x_ids = np.concatenate([muscles, reserves])
     n_mus, n_x, n_t = len(muscles), len(x_ids), len(tracked)
     u_lo, u_hi = excitation_limits(built, excitation_bounds or {})
-    fixed = dict(fixed_controls or {})
-    fixed_pos = np.array([int(np.where(muscles == i)[0][0]) for i in fixed], dtype=int)
-    fixed_val = np.array(list(fixed.values()), dtype=float)
-    if fixed_pos.size:
-        u_lo[fixed_pos] = fixed_val
-        u_hi[fixed_pos] = fixed_val
     # Reserve variables are torques (N m) so that all columns of the QP are of one scale; their cost
     # (tau / tau_opt)^2 equals the control squared of Eq. (3).
     r_gear = m.actuator_gear[reserves, 0]
@@ -131,15 +127,21 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         qfrc_actuator=np.zeros((n_steps, m.nv)),
         qacc_error=np.zeros((n_steps, n_t)), q_ref=np.zeros((n_steps, n_t)), tracked=tracked, tracked_dof=dofs,
         tracked_qpos=qadr, primary=primary, bound_active=np.zeros((n_steps, m.nu), dtype=bool))
-    ref_q_all, ref_qd_all, ref_qdd_all = reference.evaluate(traj.time_s + interval)
-    ref_now = reference.evaluate(traj.time_s)[0][:, ref_index]
-    ref_q_all, ref_qd_all, ref_qdd_all = ref_q_all[:, ref_index], ref_qd_all[:, ref_index], ref_qdd_all[:, ref_index]
+    ref_qdd_all = reference.evaluate(traj.time_s + interval)[2][:, ref_index]
+    now_q, now_qd, _ = reference.evaluate(traj.time_s)
+    ref_now, ref_qd_now = now_q[:, ref_index], now_qd[:, ref_index]
     bound_limits = (u_hi < 1.0) | (u_lo > 0.0)
 
     set_initial_state(built, data, reference)
+    hook = DeviceHook(built, data, device, reference, interval) if device is not None else None
+    init_lo, init_hi = u_lo.copy(), u_hi.copy()
+    if hook is not None:
+        a_dev = hook.activations(0.0, data, lin, muscles)
+        init_lo[hook.x_pos] = a_dev
+        init_hi[hook.x_pos] = a_dev
     if cmc.initial_equilibrium:
         _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights,
-                             cost, var_scale, u_lo, u_hi, r_lo, r_hi)
+                             cost, var_scale, init_lo, init_hi, r_lo, r_hi)
 
     gain_index = np.ix_(x_ids, dofs)
     clock = time.perf_counter
@@ -169,11 +171,17 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         t0 = clock()
         lin.linearize(data)
         t_lin += clock() - t0
-        qdd_des = ref_qdd_all[k] + cmc.kv * (ref_qd_all[k] - data.qvel[dofs]) + cmc.kp * (ref_q_all[k] - data.qpos[qadr])
+        qdd_des = ref_qdd_all[k] + cmc.kv * (ref_qd_now[k] - data.qvel[dofs]) + cmc.kp * (ref_now[k] - data.qpos[qadr])
         gain = lin.qacc_per_unit[gain_index].T * var_scale
         rhs = qdd_des - lin.qacc0[dofs]
         a0 = dyn.current(data)
         a_lo, a_hi = dyn.reachable(a0, u_lo, u_hi)
+        if hook is not None:
+            if k % hook.period == 0:
+                hook.update(traj.time_s[k], data, lin, muscles)
+            a_dev = np.clip(hook.target, a_lo[hook.x_pos], a_hi[hook.x_pos])
+            a_lo[hook.x_pos] = a_dev
+            a_hi[hook.x_pos] = a_dev
         t0 = clock()
         result = qp.solve(gain, rhs, np.concatenate([a_lo, r_lo]), np.concatenate([a_hi, r_hi]), weights, cost)
         t_qp += clock() - t0
@@ -203,6 +211,9 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         k_done = k + 1
     traj.wall_s = clock() - start
     traj.extras["qp_suboptimal_steps"] = np.array(n_suboptimal)
+    if hook is not None:
+        traj.extras["device_tension_N"] = np.array(hook.tension_log) if hook.tension_log else np.zeros((0, 0))
+        traj.extras["device_torque_Nm"] = np.array(device.history) if device.history else np.zeros((0, 0))
     traj.extras["timing_s"] = np.array([t_mujoco, t_qp, t_lin, traj.wall_s - t_mujoco - t_qp - t_lin])
     if traj.status != "ok":
         _truncate(traj, k_done)
@@ -210,6 +221,62 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     else:
         traj.t_end_s = float(n_steps * interval)
     return traj
+
+
+EXO_OF = {"mcp": "exo_prox", "pip": "exo_mid", "dip": "exo_dist"}
+
+
+class DeviceHook:
+    """Runs a :class:`fingerexo_cli.control.DeviceController` at its own rate inside the CMC loop and
+    turns its tensions into the exotendons' activations (held between updates).
+
+    Sensors: exoskeleton joint encoders theta_j = q_j + q_exo_j - q_exo_(j-1) (the exo's own joint
+    between links j-1 and j; q_exo = 0 for a model without exoskeleton joints) and the exotendon
+    tensions. The device's moment arms R (finger joints x exotendons) are read from the model at the
+    initial pose (pulleys: constant)."""
+
+    def __init__(self, built: BuiltModel, data: mujoco.MjData, device, reference: Reference, interval: float):
+        m = built.model
+        self.built, self.device, self.reference = built, device, reference
+        self.joints = [j for j in ("mcp", "pip", "dip") if j in built.joint_names]
+        self.exo = [EXO_OF[j] if EXO_OF[j] in built.joint_names else None for j in self.joints]
+        self.x_pos = np.array([int(np.where(built.muscle_ids == i)[0][0]) for i in built.exotendon_ids], dtype=int)
+        self.ref_index = np.array([reference.joints.index(j) for j in self.joints])
+        moment = np.zeros((m.nu, m.nv))
+        mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
+                                data.moment_colind)
+        dofs = [built.joint_dof(j) for j in self.joints]
+        device.moment_arm_m = -moment[np.ix_(built.exotendon_ids, dofs)].T
+        device.reset()
+        self.period = max(1, int(round(1.0 / (device.rate_hz * interval))))
+        self.dt = self.period * interval
+        self.target = np.zeros(len(self.x_pos))
+        self.tension_log: list[np.ndarray] = []
+
+    def sensors(self, t: float, data: mujoco.MjData):
+        from fingerexo_cli.control import SensorReadings
+
+        q = np.array([data.qpos[self.built.joint_qpos(j)] for j in self.joints])
+        w = np.array([data.qvel[self.built.joint_dof(j)] for j in self.joints])
+        qe = np.array([data.qpos[self.built.joint_qpos(e)] if e else 0.0 for e in self.exo])
+        we = np.array([data.qvel[self.built.joint_dof(e)] if e else 0.0 for e in self.exo])
+        angle = q + qe - np.r_[0.0, qe[:-1]]
+        velocity = w + we - np.r_[0.0, we[:-1]]
+        ref_q, ref_w, _ = self.reference.evaluate(t)
+        tension = -data.actuator_force[self.built.exotendon_ids]
+        return SensorReadings(t, angle, velocity, tension, ref_q[self.ref_index], ref_w[self.ref_index])
+
+    def activations(self, t, data, lin, muscles) -> np.ndarray:
+        self.update(t, data, lin, muscles, linearize=True)
+        return self.target
+
+    def update(self, t, data, lin, muscles, linearize: bool = False) -> None:
+        if linearize:
+            lin.linearize(data)
+        tension = self.device.tensions(self.sensors(t, data), self.dt)
+        self.tension_log.append(tension)
+        per_unit = -lin.force_per_unit[self.built.exotendon_ids]
+        self.target = np.clip(tension / np.maximum(per_unit, 1e-9), 0.0, 1.0)
 
 
 def _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights, cost,

@@ -23,7 +23,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000,
+OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000, adaptive_rho_interval=25,
                      warm_starting=True, adaptive_rho=True, check_termination=10)
 SOLVED = {"solved", "solved inaccurate"}
 # ADMM that runs out of iterations has a usable point when the constraints are met: with the slow

@@ -74,12 +74,20 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return data
 
 
+def _resolve(value: str, folder: Path) -> str:
+    candidate = Path(value).expanduser()
+    return str(candidate if candidate.is_absolute() else (folder / candidate).resolve())
+
+
 def resolve_paths(data: dict[str, Any], folder: Path, keys: tuple[str, ...] = ("model",)) -> dict[str, Any]:
+    """Relative paths -> absolute, relative to ``folder``: the top-level ``keys`` and ``trajectory.file``."""
     data = dict(data)
     for key in keys:
         if isinstance(data.get(key), str):
-            candidate = Path(data[key]).expanduser()
-            data[key] = str(candidate if candidate.is_absolute() else (folder / candidate).resolve())
+            data[key] = _resolve(data[key], folder)
+    trajectory = data.get("trajectory")
+    if isinstance(trajectory, dict) and isinstance(trajectory.get("file"), str):
+        data["trajectory"] = {**trajectory, "file": _resolve(trajectory["file"], folder)}
     return data
 
 
@@ -94,6 +102,10 @@ def trial_from_dict(data: dict[str, Any], source: Path | str, folder: Path) -> T
     spec = validate_as(TrialSpec, resolve_paths(data, folder), source)
     if not spec.model.is_file():
         raise SpecError(f"{source}: field 'model': model file not found: {spec.model}")
+    if spec.trajectory.file:
+        from fingerexo_cli.opensim_io import check_motion_file
+
+        check_motion_file(spec.trajectory, spec.model, source)
     return spec
 
 

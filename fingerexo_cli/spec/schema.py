@@ -38,7 +38,11 @@ def _default_joints() -> dict[str, JointMotion]:
 
 
 class Trajectory(Strict):
-    duration_s: float = Field(4.0, description="trial duration, s", gt=0, le=600)
+    """Eq. (1) sinusoids (``joints``, ``coupled``) or, with ``file`` set, an OpenSim motion (.mot/.sto)
+    tracked over ``[start_s, end_s]`` of its time (shifted to start at t = 0; ``duration_s`` is then
+    ``end_s - start_s``). ``held_deg`` joints are held in both cases."""
+
+    duration_s: float = Field(4.0, description="trial duration, s (with file: end_s - start_s)", gt=0, le=600)
     frequency_hz: float = Field(0.25, description="frequency of Eq. (1), Hz", gt=0, le=20)
     joints: dict[str, JointMotion] = Field(default_factory=_default_joints)
     coupled: dict[str, Coupling] = Field(
@@ -46,6 +50,51 @@ class Trajectory(Strict):
     held_deg: dict[str, float] = Field(
         default_factory=lambda: {"exo_prox": 0.0, "exo_mid": 0.0, "exo_dist": 0.0},
         description="joints held at a constant angle, deg (the exoskeleton's relative angles)")
+    file: str | None = Field(
+        None, description="OpenSim motion (.mot/.sto) to track instead of Eq. (1), relative to the YAML file's folder")
+    columns: dict[str, str] | None = Field(
+        None, description="model joint -> file column (default: every column of the file, same name)")
+    filter_hz: float = Field(6.0, description="low-pass cut-off for the file's coordinates, Hz (<= 0: none), "
+                                              "OpenSim CMC's lowpass_cutoff_frequency", le=1e4)
+    start_s: float | None = Field(None, description="file time at which the trial starts, s (default: the first)")
+    end_s: float | None = Field(None, description="file time at which the trial ends, s (default: start_s + "
+                                                  "duration_s if duration_s is given, else the last)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _time_range_of_file(cls, data):
+        """With ``file``: fill in start_s/end_s (from the file where not given) and derive duration_s."""
+        if not isinstance(data, dict) or not data.get("file"):
+            return data
+        for key in ("joints", "coupled"):
+            if data.get(key):
+                raise ValueError(f"'{key}' (Eq. 1) cannot be combined with 'file'")
+        data = dict(data)
+        data.setdefault("joints", {})
+        data.setdefault("coupled", {})
+        start, end, duration = data.get("start_s"), data.get("end_s"), data.get("duration_s")
+        try:
+            start = None if start is None else float(start)
+            end = None if end is None else float(end)
+            duration = None if duration is None else float(duration)
+        except (TypeError, ValueError):
+            return data  # the field validators report the type error
+        if start is None or (end is None and duration is None):
+            from fingerexo_cli.opensim_io import time_range
+
+            first, last = time_range(data["file"])
+            start = first if start is None else start
+            if end is None and duration is None:
+                end = last
+        if end is None:
+            end = start + duration
+        elif duration is not None and "duration_s" in data and abs(duration - (end - start)) > 1e-9:
+            raise ValueError(f"duration_s {duration:g} must equal end_s - start_s = {end - start:g} "
+                             f"(or be left out) when file is set")
+        if end <= start:
+            raise ValueError(f"end_s {end:g} must be after start_s {start:g}")
+        data.update(start_s=start, end_s=end, duration_s=end - start)
+        return data
 
     @model_validator(mode="after")
     def _coupling_sources_exist(self):
@@ -87,6 +136,16 @@ class JointEdit(Strict):
     damping_scale: float = Field(1.0, description="passive damping x factor", ge=0, le=100)
 
 
+class DeviceSpec(Strict):
+    """A device controller in the loop (``fingerexo_cli.control``): it sets the exotendon tensions."""
+
+    controller: Literal["position", "impedance", "torque", "assist_as_needed"] = Field(
+        description="controller name in fingerexo_cli.control.CONTROLLERS")
+    rate_hz: float = Field(100.0, description="controller update rate, Hz", gt=0, le=10000)
+    gains: dict[str, float | list[float]] = Field(
+        default_factory=dict, description="controller parameters (N m/rad, N m s/rad, ...; see the class)")
+
+
 class TrialSpec(Strict):
     """One CMC trial: model, design (k1-k4, misalignment), motion, CMC settings, bounds and edits."""
 
@@ -104,6 +163,7 @@ class TrialSpec(Strict):
     joints: dict[str, JointEdit] = Field(default_factory=dict, description="per-joint passive property edits")
     exotendons: list[str] = Field(default_factory=lambda: ["TFD", "TFP", "TE"],
                                   description="actuators that belong to the device (the rest are muscles)")
+    device: DeviceSpec | None = Field(None, description="device controller for the exotendons (default: CMC)")
     seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
 
     @field_validator("excitation_bounds")
