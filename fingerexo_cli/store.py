@@ -1,6 +1,8 @@
-"""The only writer of results: Parquet (metrics), HDF5 (time series), JSON (manifest).
+"""The only writer of results: Parquet (metrics), HDF5 (time series), JSON (manifest), and for studies
+the append-only case journal and the per-case series spool.
 
-Writes are atomic: each file is written to a temporary name in the same folder and renamed.
+Writes are atomic: each file is written to a temporary name in the same folder and renamed (the
+journal is append-only instead: one flushed line per finished case).
 """
 
 from __future__ import annotations
@@ -68,3 +70,77 @@ def write_manifest(path: Path, spec: dict, extra: dict | None = None) -> None:
     body.update(extra or {})
     tmp.write_text(json.dumps(body, indent=2, default=str))
     os.replace(tmp, path)
+
+
+def read_series(path: Path) -> dict[str, tuple[dict[str, np.ndarray], dict[str, list[str]]]]:
+    """Read back a series file written by :func:`write_series` (one group per case)."""
+    groups: dict[str, tuple[dict[str, np.ndarray], dict[str, list[str]]]] = {}
+    with h5py.File(path, "r") as f:
+        for name, group in f.items():
+            if not isinstance(group, h5py.Group):
+                continue
+            arrays = {key: ds[()] for key, ds in group.items()}
+            attrs = {key: json.loads(ds.attrs["columns"]) for key, ds in group.items() if "columns" in ds.attrs}
+            groups[name] = (arrays, attrs)
+    return groups
+
+
+class Journal:
+    """Append-only JSON-lines log of finished cases (``DIR/.journal.jsonl``): one line per case, flushed
+    as it is written, so a crash loses at most the line being written."""
+
+    def __init__(self, path: Path, fresh: bool = False):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "w" if fresh else "a", encoding="utf-8")
+
+    def append(self, record: dict) -> None:
+        self._file.write(json.dumps(record, default=_json_default) + "\n")
+        self._file.flush()
+
+    def sync(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self.sync()
+            self._file.close()
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def read_journal(path: Path) -> list[dict]:
+    """The journal's records in order; a torn last line (crash mid-write) is skipped."""
+    records = []
+    if not Path(path).is_file():
+        return records
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return records
+
+
+def write_case_series(folder: Path, name: str, arrays: dict[str, np.ndarray], attrs: dict[str, list[str]]) -> None:
+    """Spool one case's series to ``folder/name.npz`` (atomic) until they are gathered into series.h5."""
+    path = Path(folder) / f"{name}.npz"
+    tmp = _atomic(path)
+    with open(tmp, "wb") as f:
+        np.savez(f, __columns__=np.array(json.dumps(attrs)), **arrays)
+    os.replace(tmp, path)
+
+
+def read_case_series(path: Path) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files if key != "__columns__"}
+        attrs = json.loads(str(data["__columns__"])) if "__columns__" in data.files else {}
+    return arrays, attrs
