@@ -95,6 +95,18 @@ def experiment(name: Optional[str] = typer.Argument(None, help="experiment name 
         console.print(f"note: {note}")
 
 
+@app.command()
+@clean_errors
+def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo run, sweep or experiment"),
+         case: list[str] = typer.Option([], "--case", help="case id or variant to plot as time series"),
+         out: Optional[Path] = typer.Option(None, "--out", help="folder for the PNGs (default FOLDER/plots)")):
+    """Plot stored results: k3 x k4 heatmaps per (k1, k2) (Figs 8, 9, 11, 14) and time series."""
+    from fingerexo_cli.report import plot_results
+
+    for path in plot_results(folder, case or None, out):
+        console.print(f"wrote {path}")
+
+
 @app.command("build-models")
 @clean_errors
 def build_models(out: Path = typer.Option(REPO_ROOT / "models", "--out", help="folder for the MJCF files")):
