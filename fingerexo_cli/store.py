@@ -58,7 +58,11 @@ def write_series(path: Path, groups: dict[str, tuple[dict[str, np.ndarray], dict
         for group_name, (arrays, attrs) in groups.items():
             group = f.create_group(group_name) if group_name else f
             for key, value in arrays.items():
-                ds = group.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
+                array = np.asarray(value)
+                # chunked gzip only pays for large arrays: a decimated study case is 40 rows per dataset,
+                # where the chunk index costs more than the data (the 2592-case grid: 123 MB with gzip, ~57 MB plain)
+                options = dict(compression="gzip", compression_opts=4) if array.size >= 4096 else {}
+                ds = group.create_dataset(key, data=array, **options)
                 if key in attrs:
                     ds.attrs["columns"] = json.dumps(list(attrs[key]))
     os.replace(tmp, path)
