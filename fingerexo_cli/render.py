@@ -24,6 +24,7 @@ import mujoco  # noqa: E402  (after MUJOCO_GL is chosen)
 import numpy as np  # noqa: E402
 
 from fingerexo_cli.errors import DataError, FingerexoError, ModelError  # noqa: E402
+from fingerexo_cli.model.build import load_model, one_line  # noqa: E402
 
 STILL_POSE_DEG = {"mcp": 30.0, "pip": 40.0, "dip": 25.0}
 CAMERA_AZIMUTH_DEG = 120.0
@@ -36,18 +37,6 @@ SITE_GROUPS_SHOWN = (0, 1, 2)
 GL_HINT = "offscreen rendering needs MUJOCO_GL=osmesa (apt-get install libosmesa6) or MUJOCO_GL=egl"
 
 
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
-def load_model(path: Path) -> mujoco.MjModel:
-    path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"{path}: model file not found")
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except Exception as exc:
-        raise ModelError(f"{path}: cannot load MJCF: {_one_line(exc)}") from None
 
 
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -62,7 +51,7 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
         gl = os.environ.get("MUJOCO_GL", "unset")
         late = (" (mujoco was imported before fingerexo_cli.render: export MUJOCO_GL before starting Python)"
                 if MUJOCO_IMPORTED_EARLIER else "")
-        raise FingerexoError(f"cannot create the renderer (MUJOCO_GL={gl}: {_one_line(exc)}); "
+        raise FingerexoError(f"cannot create the renderer (MUJOCO_GL={gl}: {one_line(exc)}); "
                              f"{GL_HINT}{late}") from None
 
 
@@ -134,7 +123,7 @@ def read_joint_series(series_path: Path) -> tuple[np.ndarray, list[str], np.ndar
             columns = json.loads(f["q_rad"].attrs["columns"])
     except (OSError, KeyError, ValueError, TypeError) as exc:
         raise DataError(f"{series_path}: not a readable trial series (need time_s and q_rad with "
-                        f"a 'columns' attribute): {type(exc).__name__}: {_one_line(exc)}") from None
+                        f"a 'columns' attribute): {type(exc).__name__}: {one_line(exc)}") from None
     if q_rad.ndim != 2 or q_rad.shape != (time_s.size, len(columns)) or time_s.size == 0:
         raise DataError(f"{series_path}: q_rad has shape {q_rad.shape}, expected ({time_s.size}, {len(columns)})")
     return time_s, list(columns), q_rad

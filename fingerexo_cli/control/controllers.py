@@ -14,6 +14,7 @@ torques to non-negative exotendon tensions through the device's pulley moment ar
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +31,7 @@ class SensorReadings:
     ref_velocity_rad_s: np.ndarray
 
 
-class DeviceController:
+class DeviceController(ABC):
     """Base: subclasses implement :meth:`torque`. ``moment_arm_m`` (joints x exotendons) is set by the
     loop from the model (flexion positive)."""
 
@@ -46,8 +47,9 @@ class DeviceController:
     def reset(self) -> None:
         self.history = []
 
+    @abstractmethod
     def torque(self, s: SensorReadings, dt: float) -> np.ndarray:
-        raise NotImplementedError
+        """Joint torques (N m, flexion positive) the device should apply."""
 
     def tensions(self, s: SensorReadings, dt: float) -> np.ndarray:
         tau = self.torque(s, dt)

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from fingerexo_cli.errors import ModelError
+from fingerexo_cli.model.build import load_model, one_line  # noqa: F401  (used by the fidelity modules)
 
 DEFAULT_STEP_DEG = 5.0
 ANGLE_TOL_DEG = 0.01  # data angles may exceed a joint range by this much (rounded MJCF ranges)
@@ -43,18 +44,6 @@ class TendonActuator:
     joints: tuple[str, ...]  # joints the tendon's path spans, proximal first
 
 
-def one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
-def load_model(path: Path | str) -> mujoco.MjModel:
-    path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"{path}: model file not found")
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except Exception as exc:
-        raise ModelError(f"{path}: cannot load MJCF: {one_line(exc)}") from None
 
 
 def path_sites(model: mujoco.MjModel, tendon_id: int) -> list[int]:

@@ -50,6 +50,22 @@ class BuiltModel:
         return int(self.model.jnt_qposadr[self.model.joint(name).id])
 
 
+def one_line(exc: Exception) -> str:
+    """An exception's message folded onto one line (for the CLI's one-line errors)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def load_model(path: Path | str) -> mujoco.MjModel:
+    """Compile an MJCF file as it is (no edits); missing or invalid files are a one-line ModelError."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"{path}: model file not found")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except Exception as exc:
+        raise ModelError(f"{path}: cannot load MJCF: {one_line(exc)}") from None
+
+
 def _named(items) -> dict[str, object]:
     return {item.name: item for item in items}
 
