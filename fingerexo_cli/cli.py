@@ -271,6 +271,54 @@ def fit_moment_arms(config: Path = typer.Argument(..., help="fit YAML (model, da
                   f"{outcome.n_evaluations} model evaluations)", markup=False, highlight=False)
 
 
+@app.command()
+@clean_errors
+def optimize(config: Path = typer.Argument(..., help="optimisation YAML (trial, variables, objective, constraints)"),
+             out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+             workers: Optional[int] = typer.Option(None, "--workers", min=1,
+                                                   help="candidates evaluated in parallel (default: CPU count)"),
+             resume: bool = typer.Option(False, "--resume", help="tell the evaluations in the folder to the sampler "
+                                                                 "and continue to n_trials"),
+             n_trials: Optional[int] = typer.Option(None, "--n-trials", min=1, help="override the YAML's n_trials"),
+             executor: Optional[ExecutorName] = typer.Option(None, "--executor", help="process pool (default) or serial")):
+    """Optimise design variables (Optuna TPE, batches in parallel); write metrics.parquet, print the best design."""
+    from fingerexo_cli.optimize import best_table, run_optimization
+
+    out = out or REPO_ROOT / "results" / config.stem
+    summary = run_optimization(config, out, workers=workers, executor=executor.value if executor else "process",
+                               resume=resume, n_trials=n_trials, progress=True,
+                               log=lambda message: console.print(message, markup=False, highlight=False))
+    console.print(best_table(summary, config))
+    if summary.interrupted:
+        err_console.print(f"interrupted: {len(summary.rows)} of {summary.n_trials} evaluations in {out}; "
+                          "continue with --resume", markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(code=130)
+    console.print(f"{summary.n_run} evaluations in {summary.wall_s:.1f} s ({summary.n_previous} from before) -> {out}",
+                  markup=False, highlight=False, soft_wrap=True)
+
+
+@app.command()
+@clean_errors
+def sensitivity(config: Path = typer.Argument(..., help="sensitivity YAML (trial, parameters, metrics, trajectories)"),
+                out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+                workers: Optional[int] = typer.Option(None, "--workers", min=1,
+                                                      help="parallel evaluations (default: CPU count)"),
+                executor: Optional[ExecutorName] = typer.Option(None, "--executor",
+                                                                help="process pool (default) or serial")):
+    """Morris screening of metrics to assumed model values; write metrics.parquet, indices.csv, print the ranking."""
+    from fingerexo_cli.sensitivity import ranking_table, run_sensitivity
+
+    out = out or REPO_ROOT / "results" / config.stem
+    summary = run_sensitivity(config, out, workers=workers, executor=executor.value if executor else "process",
+                              progress=True, log=lambda message: console.print(message, markup=False, highlight=False))
+    console.print(ranking_table(summary))
+    counts = ", ".join(f"{n} {status}" for status, n in summary.counts.items())
+    console.print(f"{summary.n_points} points ({counts}), {summary.n_evaluations} evaluations in "
+                  f"{summary.wall_s:.1f} s -> {out}", markup=False, highlight=False, soft_wrap=True)
+    if summary.interrupted:
+        raise typer.Exit(code=130)
+
+
 def main() -> None:  # pragma: no cover
     app()
 
