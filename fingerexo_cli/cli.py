@@ -140,7 +140,7 @@ def compare_opensim(config: Path = typer.Argument(..., help="trial YAML for our 
                     set_: list[str] = typer.Option([], "--set", help="override a field of CONFIG: KEY=VALUE"),
                     out: Optional[Path] = typer.Option(
                         None, "--out", help="output folder (default results/compare_opensim/<config name>)")):
-    """Run OpenSim's CMC (pip install "fingerexo[opensim]") and ours on the same motion; compare them."""
+    """Run OpenSim's CMC (the optional extra: pip install -e .\\[opensim]) and ours on the same motion; compare them."""
     from fingerexo_cli.compare_opensim import compare_opensim as run_comparison
 
     out = out or REPO_ROOT / "results" / "compare_opensim" / config.stem
