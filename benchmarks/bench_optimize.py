@@ -37,12 +37,12 @@ def grid_objective(table: pd.DataFrame) -> pd.Series:
     return value.where(ok)
 
 
-def problem(folder: Path, n: int, seed: int) -> Path:
+def problem(folder: Path, n: int, seed: int, refine: float) -> Path:
     body = {"trial": str(REPO / "configs" / "healthy.yaml"),
             "variables": {"k1": {"low": 250, "high": 750}, "k2": {"low": 250, "high": 750},
                           "k3": {"low": 250, "high": 1000}, "k4": {"low": 250, "high": 1100}},
             "objective": {"terms": WEIGHTS}, "constraints": [{"metric": "reserve_ratio", "max": RESERVE_MAX}],
-            "n_trials": n, "seed": seed, "n_startup_trials": 20}
+            "n_trials": n, "seed": seed, "n_startup_trials": 20, "refine_fraction": refine}
     path = folder / "bench_optimize.yaml"
     path.write_text(yaml.safe_dump(body, sort_keys=False))
     return path
@@ -55,6 +55,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--executor", default="process")
+    parser.add_argument("--refine", type=float, default=0.5,
+                        help="share of the evaluations for the compass search after TPE (0: TPE only)")
     args = parser.parse_args()
     if args.n > GRID_POINTS // 5:
         parser.error(f"--n {args.n}: more than 20 % of the grid's {GRID_POINTS} evaluations")
@@ -64,7 +66,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        summary = run_optimization(problem(Path(tmp), args.n, args.seed), Path(tmp) / "out", workers=args.workers,
+        summary = run_optimization(problem(Path(tmp), args.n, args.seed, args.refine), Path(tmp) / "out", workers=args.workers,
                                    executor=args.executor, progress=False)
         wall_s = time.perf_counter() - start
     rows = pd.DataFrame(summary.rows).sort_values("eval")
@@ -75,7 +77,7 @@ def main() -> None:
     for column in ("", "evaluations", "best objective", "k1", "k2", "k3", "k4", "finger_angle_error_deg",
                    "joint_reaction_N"):
         table.add_column(column, justify="left" if not column else "right")
-    for name, row, n in (("grid", best_grid, len(grid)), ("optimiser (TPE)", best, len(rows))):
+    for name, row, n in (("grid", best_grid, len(grid)), ("optimiser (TPE + compass)" if args.refine else "optimiser (TPE)", best, len(rows))):
         value = sum(w * row[m] for m, w in WEIGHTS.items())
         table.add_row(name, str(n), f"{value:.5f}", *[f"{row[k]:.0f}" for k in ("k1", "k2", "k3", "k4")],
                       f"{row['finger_angle_error_deg']:.4f}", f"{row['joint_reaction_N']:.3f}")

@@ -117,6 +117,10 @@ class OptimizeSpec(Strict):
     seed: int = Field(0, description="seed of the sampler", ge=0)
     sampler: Literal["tpe", "random"] = Field("tpe", description="tpe (Optuna TPE) or random")
     n_startup_trials: int = Field(10, description="random evaluations before TPE models the results", ge=1)
+    refine_fraction: float = Field(0.0, description="share of n_trials spent on a compass search around the "
+                                                    "best design after the sampler (0: none)", ge=0, lt=1)
+    refine_step: float = Field(0.1, description="first compass step, as a fraction of each variable's range; "
+                                                "halved after a round without improvement", gt=0, le=0.5)
     time_limit_s: float = Field(60.0, description="per-evaluation wall-clock limit, s", gt=0, le=86400)
 
     @model_validator(mode="after")
@@ -351,6 +355,40 @@ def _sampler(spec: OptimizeSpec, n_done: int):
                                           multivariate=True, constant_liar=True)
 
 
+class CompassSearch:
+    """Pattern search around the incumbent (Kolda, Lewis & Torczon 2003): each round proposes the best
+    design moved by +-step along every variable (clipped to the bounds, snapped to a variable's step);
+    a round that does not improve on the incumbent halves the steps."""
+
+    def __init__(self, spec: OptimizeSpec):
+        self.variables = spec.variables
+        self.step = {n: spec.refine_step * (v.high - v.low) for n, v in spec.variables.items()}
+        self.queue: list[dict[str, float]] = []
+        self.round_best: float | None = None
+
+    def _snap(self, name: str, value: float) -> float:
+        v = self.variables[name]
+        value = min(max(value, v.low), v.high)
+        if v.step is not None:
+            value = v.low + round((value - v.low) / v.step) * v.step
+            value = min(value, v.high)
+        return float(value)
+
+    def next(self, best: dict) -> dict[str, float] | None:
+        if not self.queue:
+            if self.round_best is not None and best["score"] >= self.round_best:
+                self.step = {n: 0.5 * s for n, s in self.step.items()}
+            self.round_best = best["score"]
+            centre = {n: float(best[n]) for n in self.variables}
+            for name in self.variables:
+                for sign in (1.0, -1.0):
+                    moved = dict(centre)
+                    moved[name] = self._snap(name, centre[name] + sign * self.step[name])
+                    if moved != centre:
+                        self.queue.append(moved)
+        return self.queue.pop(0) if self.queue else None
+
+
 def _problem(spec: OptimizeSpec) -> dict:
     """The parts of a spec that a resumed run must share with the rows it continues."""
     body = spec.model_dump(mode="json")
@@ -416,6 +454,8 @@ def run_optimization(config: Path | str, out_dir: Path | str, workers: int | Non
     exhausted = False
     finished = True
     root = path.parent
+    compass = CompassSearch(spec) if spec.refine_fraction > 0 else None
+    refine_from = int(round((1.0 - spec.refine_fraction) * spec.n_trials))
 
     def flush() -> None:
         if rows:
@@ -433,6 +473,10 @@ def run_optimization(config: Path | str, out_dir: Path | str, workers: int | Non
                     batch: dict[str, tuple[Any, dict, dict]] = {}
                     repeats = 0
                     while len(batch) < size:
+                        if compass is not None and len(rows) >= refine_from and best_row(rows) is not None:
+                            proposal = compass.next(best_row(rows))
+                            if proposal is not None:
+                                study.enqueue_trial(proposal, skip_if_exists=False)
                         candidate = study.ask(distributions)
                         params = {n: float(candidate.params[n]) for n in names}
                         trial = trial_with(plan.base_trial, params, path, "variables")

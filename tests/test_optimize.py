@@ -96,3 +96,18 @@ def test_resume_refuses_a_different_problem(tmp_path):
     other = tiny(tmp_path, n_trials=4, objective={"terms": {"joint_reaction_N": 1.0}})
     with pytest.raises(SpecError, match="objective"):
         run_optimization(other, out, executor="serial", progress=False, resume=True)
+
+
+def test_compass_search_moves_each_variable_and_halves_after_a_round_without_gain():
+    from fingerexo_cli.optimize import CompassSearch, OptimizeSpec
+
+    spec = OptimizeSpec.model_validate({
+        "trial": {}, "objective": {"terms": {"x": 1.0}}, "n_trials": 10, "refine_fraction": 0.5,
+        "variables": {"k1": {"low": 0, "high": 100}, "k2": {"low": 0, "high": 10, "step": 1}}})
+    compass = CompassSearch(spec)
+    best = {"k1": 95.0, "k2": 5.0, "score": 1.0}
+    first_round = [compass.next(best) for _ in range(4)]
+    assert first_round == [{"k1": 100.0, "k2": 5.0}, {"k1": 85.0, "k2": 5.0},   # clipped at the bound
+                           {"k1": 95.0, "k2": 6.0}, {"k1": 95.0, "k2": 4.0}]    # snapped to the step
+    compass.next(best)                     # no improvement in that round: steps halve
+    assert compass.step == {"k1": 5.0, "k2": 0.5}
