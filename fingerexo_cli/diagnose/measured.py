@@ -1,0 +1,124 @@
+"""Measured trials: CSV or Parquet with
+
+* ``time`` (s, strictly increasing);
+* inputs ``force_<EXOTENDON>`` (N, >= 0: the tension measured in each of TFD, TFP, TE) and optionally
+  ``ctrl_<MUSCLE>`` (excitation in [0, 1]; default 0, a relaxed finger as in passive rehabilitation);
+* outputs ``q_<JOINT>`` (rad) for any of the model's joints, inside the joint's range.
+
+Inputs are smooth signals sampled at the trial rate; the replay interpolates them linearly. Anything
+else (an unknown column, a time that does not increase, NaN, a negative tension, an angle outside its
+joint's range) is a one-line :class:`DataError` naming the file, the column and the row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pandas as pd
+
+from fingerexo_cli.errors import DataError
+
+# MuJoCo's joint limits are soft: under load a phalanx of 1e-6 kg m^2 passes its limit by several
+# degrees (the synthetic trials reach -7 deg at DIP). Within this margin of a limit an angle is accepted.
+ANGLE_TOLERANCE_RAD = np.deg2rad(10.0)
+
+
+@dataclass
+class MeasuredTrial:
+    path: Path
+    time_s: np.ndarray
+    tension_N: dict[str, np.ndarray]       # exotendon -> tension
+    excitation: dict[str, np.ndarray]      # muscle -> excitation
+    angle_rad: dict[str, np.ndarray]       # joint -> angle
+
+    def to_frame(self) -> pd.DataFrame:
+        columns = {"time": self.time_s}
+        columns.update({f"force_{k}": v for k, v in self.tension_N.items()})
+        columns.update({f"ctrl_{k}": v for k, v in self.excitation.items()})
+        columns.update({f"q_{k}": v for k, v in self.angle_rad.items()})
+        return pd.DataFrame(columns)
+
+
+def _read_frame(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    try:
+        if path.suffix.lower() == ".parquet":
+            return pd.read_parquet(path)
+        return pd.read_csv(path)
+    except Exception as exc:
+        raise DataError(f"{path}: cannot read as {'Parquet' if path.suffix.lower() == '.parquet' else 'CSV'}: "
+                        f"{' '.join(str(exc).split())}") from None
+
+
+def read_measured(path: Path | str, model: mujoco.MjModel, exotendons: list[str]) -> MeasuredTrial:
+    """Read and validate a measured trial against ``model`` (its joints, muscles and ``exotendons``)."""
+    path = Path(path)
+    frame = _read_frame(path)
+    if frame.empty:
+        raise DataError(f"{path}: no rows")
+    joints = {model.joint(i).name: i for i in range(model.njnt)}
+    actuators = {model.actuator(i).name for i in range(model.nu)}
+    muscles = actuators - set(exotendons)
+    if "time" not in frame.columns:
+        raise DataError(f"{path}: column 'time' is missing")
+    for column in frame.columns:
+        kind, _, name = column.partition("_")
+        allowed = {"force": set(exotendons), "ctrl": muscles, "q": set(joints)}
+        if column == "time":
+            continue
+        if kind not in allowed or name not in allowed[kind]:
+            raise DataError(f"{path}: unknown column '{column}' (allowed: time, force_<{'|'.join(exotendons)}>, "
+                            f"ctrl_<muscle>, q_<joint>)")
+    for column in frame.columns:
+        values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
+        bad = np.nonzero(~np.isfinite(values))[0]
+        if bad.size:
+            raise DataError(f"{path}: column '{column}', row {bad[0] + 1}: not a finite number")
+        frame[column] = values
+    time = frame["time"].to_numpy()
+    steps = np.nonzero(np.diff(time) <= 0)[0]
+    if steps.size:
+        raise DataError(f"{path}: column 'time', row {steps[0] + 2}: time does not increase "
+                        f"({time[steps[0]]:g} then {time[steps[0] + 1]:g})")
+    tension, excitation, angle = {}, {}, {}
+    for column in frame.columns:
+        kind, _, name = column.partition("_")
+        values = frame[column].to_numpy()
+        if kind == "force":
+            neg = np.nonzero(values < 0)[0]
+            if neg.size:
+                raise DataError(f"{path}: column '{column}', row {neg[0] + 1}: negative tension {values[neg[0]]:g} N")
+            tension[name] = values
+        elif kind == "ctrl":
+            out = np.nonzero((values < 0) | (values > 1))[0]
+            if out.size:
+                raise DataError(f"{path}: column '{column}', row {out[0] + 1}: excitation {values[out[0]]:g} "
+                                "outside [0, 1]")
+            excitation[name] = values
+        elif kind == "q":
+            j = joints[name]
+            if model.jnt_limited[j]:
+                lo, hi = model.jnt_range[j]
+                out = np.nonzero((values < lo - ANGLE_TOLERANCE_RAD) | (values > hi + ANGLE_TOLERANCE_RAD))[0]
+                if out.size:
+                    raise DataError(f"{path}: column '{column}', row {out[0] + 1}: angle {values[out[0]]:g} rad "
+                                    f"outside the joint's range [{lo:g}, {hi:g}]")
+            angle[name] = values
+    if not tension:
+        raise DataError(f"{path}: no input column force_<{'|'.join(exotendons)}>")
+    return MeasuredTrial(path, time, tension, excitation, angle)
+
+
+def write_measured(path: Path | str, trial: MeasuredTrial) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frame = trial.to_frame()
+    if path.suffix.lower() == ".parquet":
+        frame.to_parquet(path, index=False)
+    else:
+        frame.to_csv(path, index=False, float_format="%.9g")
+    return path

@@ -1,0 +1,39 @@
+"""Synthetic measured trials: exotendon tensions as multisines (a sum of sines with random phases, from
+``seed``) that move the finger through its range, simulated by :func:`replay` on a model, with
+Gaussian sensor noise on the angles. Different seeds give different inputs (fitting vs held-out trials).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from fingerexo_cli.diagnose.measured import MeasuredTrial
+from fingerexo_cli.diagnose.replay import replay
+
+FREQUENCIES_HZ = (0.15, 0.27, 0.41, 0.63, 0.9)   # multisine components (below the finger's ~4 Hz mode)
+# Chosen so the nominal finger sweeps MCP 0-70, PIP 0-55, DIP 0-90 deg (DIP is the most compliant joint).
+BASE_TENSION_N = {"TFD": 1.0, "TFP": 1.2, "TE": 1.4}
+AMPLITUDE_N = {"TFD": 0.35, "TFP": 1.0, "TE": 0.5}
+
+
+def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitude: float) -> np.ndarray:
+    phases = rng.uniform(0, 2 * np.pi, len(FREQUENCIES_HZ))
+    signal = sum(np.sin(2 * np.pi * f * time_s + p) for f, p in zip(FREQUENCIES_HZ, phases))
+    ramp = np.clip(time_s / 0.5, 0.0, 1.0)            # start from rest
+    return np.maximum(base + amplitude * ramp * signal / np.sqrt(len(FREQUENCIES_HZ) / 2), 0.0)
+
+
+def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float = 10.0, rate_hz: float = 100.0,
+               noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
+               path: Path | None = None) -> MeasuredTrial:
+    rng = np.random.default_rng(seed)
+    time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
+    tension = {e: multisine(time, rng, BASE_TENSION_N.get(e, 2.0), AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
+    start = MeasuredTrial(path or Path("synthetic"), time, tension, {}, {})
+    simulated = replay(model, start, exotendons, outputs)
+    noise = np.deg2rad(noise_deg)
+    angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
+    return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles)
