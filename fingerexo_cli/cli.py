@@ -107,6 +107,25 @@ def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo ru
         console.print(f"wrote {path}")
 
 
+@app.command()
+@clean_errors
+def synth(out: Path = typer.Option(..., "--out", help="measured-trial file to write (.csv or .parquet)"),
+          model: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.xml", "--model", help="MJCF model"),
+          noise_deg: float = typer.Option(0.0, "--noise-deg", help="sensor noise on the angles (SD, deg)", min=0),
+          seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
+          duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s", min=0.1),
+          rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz", min=1)):
+    """Write a synthetic measured trial: multisine exotendon tensions, the model's joint angles, noise."""
+    from fingerexo_cli.diagnose.measured import write_measured
+    from fingerexo_cli.diagnose.synth import synthesize
+    from fingerexo_cli.model.build import load_model
+
+    built = load_model(model)
+    exotendons = [n for n in ("TFD", "TFP", "TE") if n in {built.actuator(i).name for i in range(built.nu)}]
+    trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed)
+    console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples)")
+
+
 @app.command("build-models")
 @clean_errors
 def build_models(out: Path = typer.Option(REPO_ROOT / "models", "--out", help="folder for the MJCF files")):

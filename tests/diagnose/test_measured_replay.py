@@ -61,3 +61,17 @@ def test_malformed_files_are_one_line_errors_naming_file_column_and_row(model, t
         read_measured(path, model, EXO)
     text = str(info.value)
     assert str(path) in text and message in text and "\n" not in text
+
+
+def test_synth_command_writes_a_file_that_reads_back(tmp_path, model):
+    from typer.testing import CliRunner
+
+    from fingerexo_cli.cli import app
+
+    out = tmp_path / "trial.parquet"
+    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--noise-deg", "0.2", "--seed", "5",
+                                      "--duration-s", "1.0"])
+    assert result.exit_code == 0, result.output
+    trial = read_measured(out, model, EXO)
+    assert len(trial.time_s) == 101 and set(trial.tension_N) == set(EXO)
+    assert min(trial.tension_N["TE"]) >= 0
