@@ -100,13 +100,18 @@ class Constraint(Strict):
         return self
 
 
-class OptimizeSpec(Strict):
-    """A design optimisation: base trial, variables with bounds, objective, constraints, budget."""
+class TrialBasedSpec(Strict):
+    """Fields shared by optimisation and sensitivity files: the base trial and its edits."""
 
     description: str | None = Field(None, description="free text")
     trial: str | dict[str, Any] = Field(description="trial YAML path (relative to this file's folder) or an "
                                                     "inline mapping of trial fields")
     overrides: list[str] = Field(default_factory=list, description="KEY=VALUE edits of the base trial")
+
+
+class OptimizeSpec(TrialBasedSpec):
+    """A design optimisation: base trial, variables with bounds, objective, constraints, budget."""
+
     variables: dict[str, Variable] = Field(min_length=1, description="dotted trial path -> {low, high[, step, log]}")
     objective: Objective
     constraints: list[Constraint] = Field(default_factory=list, description="limits on metric columns")

@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field, model_validator
 
-from fingerexo_cli.optimize import (Evaluator, Strict, check_corners, check_metrics, install_stop_handler,
+from fingerexo_cli.optimize import (Evaluator, Strict, TrialBasedSpec, check_corners, check_metrics, install_stop_handler,
                                     load_base, metric_names, progress_bar, trial_with, validate_spec)
 from fingerexo_cli.spec.cases import case_id_of
 from fingerexo_cli.store import write_manifest, write_table
@@ -61,13 +61,9 @@ class Range(Strict):
         return self
 
 
-class SensitivitySpec(Strict):
+class SensitivitySpec(TrialBasedSpec):
     """Morris screening of ``metrics`` to ``parameters`` (dotted trial paths with ranges)."""
 
-    description: str | None = Field(None, description="free text")
-    trial: str | dict[str, Any] = Field(description="trial YAML path (relative to this file's folder) or an "
-                                                    "inline mapping of trial fields")
-    overrides: list[str] = Field(default_factory=list, description="KEY=VALUE edits of the base trial")
     parameters: dict[str, Range] = Field(min_length=1, description="dotted trial path -> {low, high}")
     metrics: list[str] = Field(min_length=1, description="metric columns to screen")
     trajectories: int = Field(4, description="Morris trajectories r (r x (parameters + 1) evaluations)",
