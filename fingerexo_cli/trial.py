@@ -43,6 +43,7 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
         replayed = replay(built, traj, joints)
         metrics.update(compute_metrics(built, traj, replayed, joints))
         metrics.update(effort_metrics(built, traj, replayed))
+        metrics.update(device_metrics(traj))
     except FingerexoError:
         raise
     except Exception as exc:  # a numerical failure in post-processing is a result, not a crash
@@ -63,7 +64,8 @@ def make_device(spec: TrialSpec):
 
     gains = {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.device.gains.items()}
     try:
-        return CONTROLLERS[spec.device.controller](rate_hz=spec.device.rate_hz, **gains)
+        return CONTROLLERS[spec.device.controller](rate_hz=spec.device.rate_hz,
+                                                    angle_sensor=spec.device.angle_sensor, **gains)
     except TypeError as exc:
         from fingerexo_cli.errors import SpecError
         raise SpecError(f"field 'device.gains': {spec.device.controller}: {exc}") from None
@@ -79,6 +81,19 @@ def effort_metrics(built: BuiltModel, traj: Trajectory, replayed: dict) -> dict[
     tendons = built.model.actuator_trnid[exo, 0]
     return effort(traj.time_s, -traj.actuator_force[:, exo], replayed["tendon_velocity_m_s"][:, tendons],
                   traj.ctrl[:, patient] if patient.size else np.zeros((traj.n, 1)))
+
+
+def device_metrics(traj: Trajectory) -> dict[str, float]:
+    """For a trial with a device controller: mean magnitude of the joint torque it commanded (N m, summed
+    over the joints) and, for an adaptive controller, its mean stiffness (N m/rad, mean over joints)."""
+    out: dict[str, float] = {}
+    torque = traj.extras.get("device_torque_Nm")
+    if torque is not None and np.size(torque):
+        out["device_mean_torque_Nm"] = float(np.mean(np.abs(torque).sum(axis=1)))
+    stiffness = traj.extras.get("device_stiffness_Nm_per_rad")
+    if stiffness is not None and np.size(stiffness):
+        out["device_mean_stiffness_Nm_per_rad"] = float(np.mean(stiffness))
+    return out
 
 
 def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):

@@ -142,6 +142,8 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     if cmc.initial_equilibrium:
         _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights,
                              cost, var_scale, init_lo, init_hi, r_lo, r_hi)
+    if hook is not None:
+        hook.command(data)
 
     gain_index = np.ix_(x_ids, dofs)
     clock = time.perf_counter
@@ -177,9 +179,10 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         a0 = dyn.current(data)
         a_lo, a_hi = dyn.reachable(a0, u_lo, u_hi)
         if hook is not None:
-            if k % hook.period == 0:
-                hook.update(traj.time_s[k], data, lin, muscles)
-            a_dev = np.clip(hook.target, a_lo[hook.x_pos], a_hi[hook.x_pos])
+            # The device is a known input to the patient's CMC: its exotendons are fixed at the
+            # activation they will reach over the interval under the device's current command
+            # (MuJoCo's own activation dynamics), so the QP resolves only the muscles' share.
+            a_dev = hook.predicted_activation(data, lin, dyn, a0)
             a_lo[hook.x_pos] = a_dev
             a_hi[hook.x_pos] = a_dev
         t0 = clock()
@@ -191,11 +194,16 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         n_suboptimal += result.suboptimal
         u = dyn.excitation(a0, result.x[:n_mus], u_lo, u_hi)
         data.ctrl[muscles] = u
+        if hook is not None:
+            hook.command(data)              # the exotendons follow the device, not the QP
+            u = data.ctrl[muscles]
         data.ctrl[reserves] = result.x[n_mus:] / r_gear
         traj.qacc_error[k] = result.error
         traj.bound_active[k, muscles] = bound_limits & ((u >= u_hi - 1e-9) & (u_hi < 1.0) | (u <= u_lo + 1e-9) & (u_lo > 0.0))
 
         t0 = clock()
+        if hook is not None:
+            hook.tick(data, lin)
         mujoco.mj_step2(m, data)
         t_mujoco += clock() - t0
         traj.ctrl[k] = data.ctrl
@@ -205,8 +213,14 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
         traj.activation[k, muscles] = a0
         traj.active_force[k] = lin.force_per_unit * traj.activation[k]
         t0 = clock()
-        for _ in range(n_sub - 1):
-            mujoco.mj_step(m, data)
+        if hook is None:
+            for _ in range(n_sub - 1):
+                mujoco.mj_step(m, data)
+        else:
+            for _ in range(n_sub - 1):
+                mujoco.mj_step1(m, data)
+                hook.tick(data, lin)
+                mujoco.mj_step2(m, data)
         t_mujoco += clock() - t0
         k_done = k + 1
     traj.wall_s = clock() - start
@@ -214,6 +228,10 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
     if hook is not None:
         traj.extras["device_tension_N"] = np.array(hook.tension_log) if hook.tension_log else np.zeros((0, 0))
         traj.extras["device_torque_Nm"] = np.array(device.history) if device.history else np.zeros((0, 0))
+        traj.extras["device_time_s"] = np.array(hook.time_log)
+        stiffness = getattr(device, "stiffness_history", None)
+        if stiffness:
+            traj.extras["device_stiffness_Nm_per_rad"] = np.array(stiffness)
     traj.extras["timing_s"] = np.array([t_mujoco, t_qp, t_lin, traj.wall_s - t_mujoco - t_qp - t_lin])
     if traj.status != "ok":
         _truncate(traj, k_done)
@@ -227,56 +245,94 @@ EXO_OF = {"mcp": "exo_prox", "pip": "exo_mid", "dip": "exo_dist"}
 
 
 class DeviceHook:
-    """Runs a :class:`fingerexo_cli.control.DeviceController` at its own rate inside the CMC loop and
-    turns its tensions into the exotendons' activations (held between updates).
+    """Runs a :class:`fingerexo_cli.control.DeviceController` at its own rate inside the CMC loop, on the
+    simulation's own steps: every ``1 / rate_hz`` it reads the sensors and commands the exotendons, whose
+    tension then follows through the actuator's own activation dynamics in MuJoCo (the motor's lag, 10 ms
+    in the shipped model). The command is held between updates; a rate above 1 / timestep updates every
+    step.
 
-    Sensors: exoskeleton joint encoders theta_j = q_j + q_exo_j - q_exo_(j-1) (the exo's own joint
-    between links j-1 and j; q_exo = 0 for a model without exoskeleton joints) and the exotendon
-    tensions. The device's moment arms R (finger joints x exotendons) are read from the model at the
-    initial pose (pulleys: constant)."""
+    To the patient's CMC the device is a known input: each interval the exotendons enter the QP fixed at
+    the mean activation they reach over the interval under the current command (inverted by nothing: the
+    QP solves only the muscles' share of what is left).
+
+    Sensors: the exotendon tensions (one step old) and, per finger joint, an angle and its velocity. With
+    ``angle_sensor = "encoder"`` (default) these are the exoskeleton's joint encoders
+    theta_j = q_j + q_exo_j - q_exo_(j-1) (the exo's own joint between links j-1 and j; q_exo = 0 for a
+    model without exoskeleton joints), which differ from the finger's angles by the links' rocking on
+    their straps; with ``"finger"`` the finger joint angles themselves (a calibrated estimate, e.g. an
+    instrumented glove). The device's moment arms R (finger joints x exotendons) are read from the model
+    at the initial pose (pulleys: constant)."""
 
     def __init__(self, built: BuiltModel, data: mujoco.MjData, device, reference: Reference, interval: float):
         m = built.model
         self.built, self.device, self.reference = built, device, reference
         self.joints = [j for j in ("mcp", "pip", "dip") if j in built.joint_names]
         self.exo = [EXO_OF[j] if EXO_OF[j] in built.joint_names else None for j in self.joints]
-        self.x_pos = np.array([int(np.where(built.muscle_ids == i)[0][0]) for i in built.exotendon_ids], dtype=int)
+        self.ids = np.asarray(built.exotendon_ids, dtype=int)
+        self.x_pos = np.array([int(np.where(built.muscle_ids == i)[0][0]) for i in self.ids], dtype=int)
         self.ref_index = np.array([reference.joints.index(j) for j in self.joints])
+        self.qadr = np.array([built.joint_qpos(j) for j in self.joints], dtype=int)
+        self.dofs = np.array([built.joint_dof(j) for j in self.joints], dtype=int)
+        self.sensor = getattr(device, "angle_sensor", "encoder")
+        if self.sensor not in ("encoder", "finger"):
+            raise SpecError(f"device.angle_sensor: {self.sensor!r} is not 'encoder' or 'finger'")
         moment = np.zeros((m.nu, m.nv))
         mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
                                 data.moment_colind)
-        dofs = [built.joint_dof(j) for j in self.joints]
-        device.moment_arm_m = -moment[np.ix_(built.exotendon_ids, dofs)].T
+        device.moment_arm_m = -moment[np.ix_(self.ids, self.dofs)].T
         device.reset()
-        self.period = max(1, int(round(1.0 / (device.rate_hz * interval))))
-        self.dt = self.period * interval
-        self.target = np.zeros(len(self.x_pos))
+        self.timestep = float(m.opt.timestep)
+        self.period = max(1, int(round(1.0 / (device.rate_hz * self.timestep))))   # simulation steps
+        self.dt = self.period * self.timestep
+        self._steps = 0
+        self.target = np.zeros(len(self.ids))          # commanded activation of each exotendon
         self.tension_log: list[np.ndarray] = []
+        self.time_log: list[float] = []
 
     def sensors(self, t: float, data: mujoco.MjData):
         from fingerexo_cli.control import SensorReadings
 
-        q = np.array([data.qpos[self.built.joint_qpos(j)] for j in self.joints])
-        w = np.array([data.qvel[self.built.joint_dof(j)] for j in self.joints])
-        qe = np.array([data.qpos[self.built.joint_qpos(e)] if e else 0.0 for e in self.exo])
-        we = np.array([data.qvel[self.built.joint_dof(e)] if e else 0.0 for e in self.exo])
-        angle = q + qe - np.r_[0.0, qe[:-1]]
-        velocity = w + we - np.r_[0.0, we[:-1]]
+        q, w = data.qpos[self.qadr], data.qvel[self.dofs]
+        if self.sensor == "encoder":
+            qe = np.array([data.qpos[self.built.joint_qpos(e)] if e else 0.0 for e in self.exo])
+            we = np.array([data.qvel[self.built.joint_dof(e)] if e else 0.0 for e in self.exo])
+            angle = q + qe - np.r_[0.0, qe[:-1]]
+            velocity = w + we - np.r_[0.0, we[:-1]]
+        else:
+            angle, velocity = q.copy(), w.copy()
         ref_q, ref_w, _ = self.reference.evaluate(t)
-        tension = -data.actuator_force[self.built.exotendon_ids]
+        tension = -data.actuator_force[self.ids]
         return SensorReadings(t, angle, velocity, tension, ref_q[self.ref_index], ref_w[self.ref_index])
 
     def activations(self, t, data, lin, muscles) -> np.ndarray:
-        self.update(t, data, lin, muscles, linearize=True)
+        """The first update (t = 0, before the initial equilibrium): the commanded activations."""
+        lin.linearize(data)
+        self.update(t, data, lin)
         return self.target
 
-    def update(self, t, data, lin, muscles, linearize: bool = False) -> None:
-        if linearize:
-            lin.linearize(data)
+    def update(self, t, data, lin, muscles=None) -> None:
         tension = self.device.tensions(self.sensors(t, data), self.dt)
         self.tension_log.append(tension)
-        per_unit = -lin.force_per_unit[self.built.exotendon_ids]
+        self.time_log.append(float(t))
+        per_unit = -lin.force_per_unit[self.ids]
         self.target = np.clip(tension / np.maximum(per_unit, 1e-9), 0.0, 1.0)
+
+    def command(self, data: mujoco.MjData) -> None:
+        data.ctrl[self.ids] = self.target
+
+    def tick(self, data: mujoco.MjData, lin) -> None:
+        """Before each simulation step (after ``mj_step1``): update at the device's rate, then command."""
+        if self._steps > 0 and self._steps % self.period == 0:
+            self.update(float(data.time), data, lin)
+        self._steps += 1
+        self.command(data)
+
+    def predicted_activation(self, data, lin, dyn, a0: np.ndarray) -> np.ndarray:
+        """Mean activation of the exotendons over the coming interval under the current command."""
+        u = a0.copy()
+        u[self.x_pos] = self.target
+        a_end = dyn.final_activation(a0, u)
+        return 0.5 * (a0[self.x_pos] + a_end[self.x_pos])
 
 
 def _initial_activations(m, data, lin, qp, x_ids, muscles, dyn, dofs, reference, ref_index, weights, cost,

@@ -7,9 +7,10 @@ torques to non-negative exotendon tensions through the device's pulley moment ar
 * ``impedance``: stiffness and damping about the reference, tau = K (theta_ref - theta) + B (w_ref - w);
 * ``torque``: a commanded joint torque profile (a constant assistive torque per joint), closed on the
   measured tension by a PI loop;
-* ``assist_as_needed``: impedance whose stiffness adapts per update as in Emken et al. 2007,
-  K <- f K + g |e| (forgetting factor f < 1: assistance decays while the patient tracks well and
-  grows with error), with the damping scaled with sqrt(K).
+* ``assist_as_needed``: impedance whose stiffness adapts as in Emken et al. 2007,
+  K <- f K + g |e| per 10 ms (forgetting factor f < 1: assistance decays while the patient tracks
+  well and grows with error), with the damping scaled with sqrt(K). f and g are given per 10 ms and
+  applied as f^(dt/10 ms) and g dt/10 ms, so the adaptation does not depend on the update rate.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import nnls
+
+ADAPTATION_PERIOD_S = 0.01   # the period f and g of the assist-as-needed law are given for
 
 
 @dataclass
@@ -37,8 +40,10 @@ class DeviceController(ABC):
 
     name = "base"
 
-    def __init__(self, rate_hz: float = 100.0, min_tension_N: float = 0.5, max_tension_N: float = 60.0):
+    def __init__(self, rate_hz: float = 100.0, min_tension_N: float = 0.5, max_tension_N: float = 60.0,
+                 angle_sensor: str = "encoder"):
         self.rate_hz = float(rate_hz)
+        self.angle_sensor = angle_sensor
         self.min_tension_N = float(min_tension_N)
         self.max_tension_N = float(max_tension_N)
         self.moment_arm_m = np.zeros((0, 0))
@@ -132,7 +137,9 @@ class AssistAsNeededController(ImpedanceController):
         if np.ndim(self.stiffness) == 0:
             self.stiffness = np.full(len(s.angle_rad), self.stiffness)
         error = s.ref_angle_rad - s.angle_rad
-        self.stiffness = np.clip(self.forgetting * self.stiffness + self.gain * np.abs(error), 0.0, self.max_stiffness)
+        steps = dt / ADAPTATION_PERIOD_S
+        self.stiffness = np.clip(self.forgetting ** steps * self.stiffness + self.gain * steps * np.abs(error),
+                                 0.0, self.max_stiffness)
         self.stiffness_history.append(self.stiffness.copy())
         damping = self.damping * np.sqrt(self.stiffness / max(self.initial_stiffness, 1e-9))
         return self.stiffness * error + damping * (s.ref_velocity_rad_s - s.velocity_rad_s)

@@ -142,6 +142,9 @@ class DeviceSpec(Strict):
     controller: Literal["position", "impedance", "torque", "assist_as_needed"] = Field(
         description="controller name in fingerexo_cli.control.CONTROLLERS")
     rate_hz: float = Field(100.0, description="controller update rate, Hz", gt=0, le=10000)
+    angle_sensor: Literal["encoder", "finger"] = Field(
+        "encoder", description="angles the controller reads: the exoskeleton's joint encoders, or the "
+                               "finger's joint angles (a calibrated estimate)")
     gains: dict[str, float | list[float]] = Field(
         default_factory=dict, description="controller parameters (N m/rad, N m s/rad, ...; see the class)")
 
