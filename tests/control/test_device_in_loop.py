@@ -1,0 +1,90 @@
+"""Device controllers in the CMC loop on the healthy trial (issue 7, "Must show"), with real simulations.
+
+Setup shared by every test (physically honest, nothing tuned in the model):
+* the paper's reference (MCP 0 -> 60 deg, PIP 0 -> 75 deg, DIP = 2/3 PIP at 0.25 Hz), the first 2 s:
+  the extension-to-flexion half cycle;
+* no reserve actuators: the patient's four muscles and the device are all there is;
+* the device runs at 1 kHz (every simulation step) on the finger joint angles (a calibrated estimate)
+  and its tension follows the command through the exotendon's own 10 ms activation dynamics.
+
+Why the device is needed at all: near full extension this four-muscle finger cannot hold itself in the
+exoskeleton even at full excitation. The flexors' passive force and the MCP joint's passive spring
+flex the finger (0.075, 0.038, 0.009 N m at MCP, PIP, DIP at t = 0), and EDCI and EIP extend
+MCP : PIP : DIP in a fixed ratio of about 1 : 0.69 : 0.28, where 1 : 0.51 : 0.12 is needed; no
+combination of the four muscles within [0, 1] balances the finger at MCP 0-9 deg. With exotendons it is
+feasible even at excitation <= 0.15.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from fingerexo_cli.pathology import recovery
+from fingerexo_cli.spec.load import read_trial_dict, trial_from_dict
+from fingerexo_cli.trial import run_trial
+from tests.conftest import CONFIGS
+
+DURATION = ["trajectory.duration_s=2.0", "cmc.reserve_joints=[]"]
+DEVICE = ["device.rate_hz=1000", "device.angle_sensor=finger"]
+IMPEDANCE = DEVICE + ["device.controller=impedance", "device.gains.stiffness_Nm_per_rad=0.2"]
+# Assist-as-needed starts from the impedance that tracks the healthy finger and may adapt up to 0.4 N m/rad
+# (above that the device's lag against the finger's damping makes DIP oscillate). A patient at 15 %
+# recovery leaves most of the work to the device, which moves only on error: tracking errors of 10-20 deg
+# are the expected result there, not a failure, hence the wider error guard.
+AAN = DEVICE + ["device.controller=assist_as_needed", "device.gains.stiffness_Nm_per_rad=0.2",
+                "device.gains.max_stiffness_Nm_per_rad=0.4", "cmc.error_limit_deg=30"]
+
+
+def _run(overrides, edit=None):
+    path = CONFIGS / "healthy.yaml"
+    data = read_trial_dict(path, DURATION + list(overrides))
+    if edit is not None:
+        data = edit(data).trial
+    return run_trial(trial_from_dict(data, path, path.parent), want_series=False).metrics
+
+
+@pytest.fixture(scope="module")
+def impedance_healthy():
+    return _run(IMPEDANCE)
+
+
+def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_healthy):
+    m = impedance_healthy
+    assert m["status"] == "ok", m["reason"]
+    for joint in ("mcp", "pip", "dip"):          # measured: 2.7, 2.3, 1.1 deg
+        assert m[f"rms_deg_{joint}"] <= 3.5, joint
+    assert m["device_mean_tension_N"] > 1.5 + 1.0   # more than the 3 x 0.5 N floor: the device works
+    # The same device with zero stiffness leaves the finger to its muscles: it cannot hold the extended
+    # posture and leaves the 10 deg guard within a fraction of a second.
+    transparent = _run(DEVICE + ["device.controller=impedance", "device.gains.stiffness_Nm_per_rad=0"])
+    assert transparent["status"] == "infeasible"
+    assert transparent["sim_s"] < 0.5
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not in this model: halving FDSI's F0 halves its passive pull, which is the load the device fights "
+    "near extension, and FDPI takes over FDSI's active share in flexion without saturating; the "
+    "impedance device (which acts on tracking error only) then works less, not more: mean total "
+    "tension 4.96 -> 3.46 N, positive work 0.053 -> 0.035 J, |torque| 0.015 -> 0.006 N m, RMS error 2.7/2.3/1.1 -> 1.5/0.7/0.4 deg"))
+def test_weak_fdsi_raises_the_impedance_devices_effort(impedance_healthy):
+    weak = _run(IMPEDANCE + ["muscles.FDSI.f0_scale=0.5"])
+    assert weak["status"] == "ok", weak["reason"]
+    assert weak["device_mean_tension_N"] > impedance_healthy["device_mean_tension_N"]
+    assert weak["device_work_J"] > impedance_healthy["device_work_J"]
+
+
+def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():
+    low = _run(AAN, lambda d: recovery(d, level=0.15))
+    high = _run(AAN, lambda d: recovery(d, level=0.85))
+    for m in (low, high):
+        assert m["status"] == "ok", m["reason"]
+    # assistance: adapted stiffness, commanded torque and tension all lower at 85 %
+    # (measured: stiffness 0.38 -> 0.29 N m/rad, |torque| 0.084 -> 0.026 N m, tension 6.9 -> 2.8 N)
+    assert high["device_mean_stiffness_Nm_per_rad"] < low["device_mean_stiffness_Nm_per_rad"]
+    assert high["device_mean_torque_Nm"] < 0.7 * low["device_mean_torque_Nm"]
+    assert high["device_mean_tension_N"] < 0.6 * low["device_mean_tension_N"]
+    # the patient's effort rises accordingly (measured mean excitation 0.10 -> 0.22)
+    assert high["patient_mean_excitation"] > 1.5 * low["patient_mean_excitation"]
+    # and the better-recovered patient tracks better at MCP, the joint the device drives hardest
+    # (measured RMS 6.3 -> 1.2 deg; PIP 2.1 -> 3.2 and DIP 5.6 -> 2.5 deg)
+    assert high["rms_deg_mcp"] < low["rms_deg_mcp"]
