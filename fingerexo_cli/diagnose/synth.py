@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from fingerexo_cli.diagnose.effects import EffectInstance, make_plan
 from fingerexo_cli.diagnose.measured import MeasuredTrial
 from fingerexo_cli.diagnose.replay import replay
 
@@ -28,12 +29,14 @@ def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitu
 
 def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float = 10.0, rate_hz: float = 100.0,
                noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
-               path: Path | None = None) -> MeasuredTrial:
+               path: Path | None = None, effects: list[EffectInstance] | None = None) -> MeasuredTrial:
+    """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
+    ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``)."""
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
     tension = {e: multisine(time, rng, BASE_TENSION_N.get(e, 2.0), AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
     start = MeasuredTrial(path or Path("synthetic"), time, tension, {}, {})
-    simulated = replay(model, start, exotendons, outputs)
+    simulated = replay(make_plan(model, exotendons, effects or []), start, exotendons, outputs)
     noise = np.deg2rad(noise_deg)
     angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
     return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles)
