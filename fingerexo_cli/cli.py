@@ -9,6 +9,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -109,21 +110,82 @@ def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo ru
 
 @app.command()
 @clean_errors
-def synth(out: Path = typer.Option(..., "--out", help="measured-trial file to write (.csv or .parquet)"),
+def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial file to write (.csv or .parquet)"),
           model: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.xml", "--model", help="MJCF model"),
+          effect: list[str] = typer.Option([], "--effect", help="hidden effect to add (repeatable; see --list-effects)"),
+          location: list[str] = typer.Option([], "--location", help="where each --effect acts (one per --effect)"),
+          param: list[str] = typer.Option([], "--param", help="KEY=VALUE, or EFFECT.KEY=VALUE (repeatable)"),
           noise_deg: float = typer.Option(0.0, "--noise-deg", help="sensor noise on the angles (SD, deg)", min=0),
           seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s", min=0.1),
-          rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz", min=1)):
-    """Write a synthetic measured trial: multisine exotendon tensions, the model's joint angles, noise."""
+          rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz", min=1),
+          list_effects: bool = typer.Option(False, "--list-effects", help="print the effect library and exit")):
+    """Write a synthetic measured trial: multisine exotendon tensions, the model (with hidden effects) and noise."""
+    from fingerexo_cli.diagnose.effects import parse_effects
     from fingerexo_cli.diagnose.measured import write_measured
+    from fingerexo_cli.diagnose.run import exotendons_of
     from fingerexo_cli.diagnose.synth import synthesize
     from fingerexo_cli.model.build import load_model
 
     built = load_model(model)
-    exotendons = [n for n in ("TFD", "TFP", "TE") if n in {built.actuator(i).name for i in range(built.nu)}]
-    trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed)
-    console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples)")
+    exotendons = exotendons_of(built)
+    if list_effects:
+        from fingerexo_cli.diagnose.augment import effect_library_table
+        table = Table(title="effect library")
+        for column in ("effect", "location", "parameters (unit, bounds)", "what"):
+            table.add_column(column)
+        for row in effect_library_table():
+            table.add_row(row["name"], row["location"], "; ".join(
+                f"{k} ({v['unit']}, {v['bounds'][0]:g}..{v['bounds'][1]:g})" for k, v in row["parameters"].items()),
+                row["description"])
+        console.print(table)
+        raise typer.Exit()
+    if out is None:
+        raise SpecError("synth: option '--out' is required (a .csv or .parquet file)")
+    hidden = parse_effects(effect, location, param, built, exotendons)
+    trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
+                       effects=hidden)
+    named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
+    console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
+
+
+@app.command()
+@clean_errors
+def diagnose(model: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.xml", "--model", help="MJCF model"),
+             measured: list[Path] = typer.Option(..., "--measured", help="measured trial to fit (repeatable)"),
+             holdout: list[Path] = typer.Option([], "--holdout", help="held-out trial to judge on (repeatable)"),
+             out: Path = typer.Option(REPO_ROOT / "results" / "diagnose", "--out", help="output folder"),
+             workers: Optional[int] = typer.Option(None, "--workers", help="processes for the refinement fits", min=1)):
+    """Find where the model and the measured trials disagree, name the missing effect, write the augmented model."""
+    from rich.progress import Progress
+
+    from fingerexo_cli.diagnose.run import run_diagnose
+
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("screening and fitting candidate effects", total=None)
+        report = run_diagnose(model, list(measured), list(holdout), out, workers,
+                              progress=lambda step, n: bar.update(task, description=f"step {step + 1}: {n} candidates refined"))
+    where = report["where"]["concentrates"]
+    table = Table(title=f"diagnosis ({report['gap_judged_on']})")
+    for column in ("", "value"):
+        table.add_column(column)
+    table.add_row("gap concentrates in", f"{where['channel']}, {where['direction']}, "
+                  f"{np.rad2deg(where['angle_range_rad'][0]):.0f}..{np.rad2deg(where['angle_range_rad'][1]):.0f} deg, "
+                  f"{where['trial_part']} of the trial; residual {'white' if where['white'] else 'not white'}")
+    if report["effect"]:
+        for e, sd in zip(report["effect"], report["uncertainty"]):
+            params = ", ".join(f"{k} = {v:.4g} +- {sd.get(k, float('nan')):.2g}" for k, v in e["parameters"].items())
+            table.add_row("named", f"{e['name']} at {e['location']}: {params}")
+    else:
+        table.add_row("named", "none (no candidate lowers the held-out error significantly)")
+    if report["runner_up"]:
+        r = report["runner_up"]
+        verdict = "distinguishable" if report["distinguishable"] else "NOT distinguishable within the noise"
+        table.add_row("runner-up", f"{r['name']} at {r['location']}: {r['z_behind']:.1f} noise SDs behind ({verdict})")
+    table.add_row("gap before -> after", f"{np.rad2deg(report['gap_before']):.3f} -> {np.rad2deg(report['gap_after']):.3f} deg RMS")
+    table.add_row("run time", f"{report['timing_s']['total_with_io']:.1f} s")
+    console.print(table)
+    console.print(f"wrote {out / 'report.json'}, {out / 'report.png'}, {report['model_augmented'][0]}")
 
 
 @app.command("build-models")

@@ -87,7 +87,16 @@ def set_initial_state(built: BuiltModel, data: mujoco.MjData, reference: Referen
 def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_s: float,
             excitation_bounds: dict[str, tuple[float, float]] | None = None,
             device=None) -> Trajectory:
-    """Track ``reference`` for ``duration_s``; returns the :class:`Trajectory` (status inside)."""
+    """Track ``reference`` for ``duration_s``; returns the :class:`Trajectory` (status inside).
+    Effects an augmented model lists (``fingerexo diagnose``) act through MuJoCo's passive callback."""
+    from fingerexo_cli.diagnose.augment import PassiveEffects
+
+    with PassiveEffects(built.model):
+        return _run_cmc(built, cmc, reference, duration_s, excitation_bounds, device)
+
+
+def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_s: float,
+             excitation_bounds: dict[str, tuple[float, float]] | None, device) -> Trajectory:
     m = built.model
     data = mujoco.MjData(m)
     tracked = list(cmc.weights)

@@ -508,3 +508,39 @@ def curve_of(inst: EffectInstance, model: mujoco.MjModel, visited: dict[str, np.
         lo, hi = model.jnt_range[model.joint(inst.location).id]
         p = p | {"_lo": float(lo), "_hi": float(hi)}
     return effect.curve(p, effect.curve_axis(visited, inst.location))
+
+
+def parse_effects(names: list[str], locations: list[str], params: list[str], model: mujoco.MjModel,
+                  exotendons: list[str], source: str = "--effect") -> list[EffectInstance]:
+    """Effects from command-line lists: one location per name; ``KEY=VALUE`` or ``EFFECT.KEY=VALUE``
+    parameters (unset ones take their typical value). Bad input is a one-line SpecError."""
+    from fingerexo_cli.errors import SpecError
+
+    if len(locations) != len(names):
+        raise SpecError(f"{source}: give one --location per --effect ({len(names)} effects, {len(locations)} locations)")
+    out = []
+    for name, location in zip(names, locations):
+        if name not in LIBRARY:
+            raise SpecError(f"{source}: unknown effect '{name}' (allowed: {', '.join(LIBRARY)})")
+        allowed = LIBRARY[name].locations(model, exotendons)
+        if location not in allowed:
+            raise SpecError(f"--location: '{location}' is not a location of {name} (allowed: {', '.join(allowed)})")
+        out.append(EffectInstance(name, location, {}))
+    for item in params:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SpecError(f"--param: '{item}' is not KEY=VALUE")
+        prefix, dot, pname = key.rpartition(".")
+        targets = [e for e in out if (not dot or e.name == prefix) and pname in {p.name for p in e.effect.params}]
+        if len(targets) != 1:
+            known = sorted({f"{e.name}.{p.name}" for e in out for p in e.effect.params})
+            raise SpecError(f"--param: '{key}' matches {len(targets)} of the effects (allowed: {', '.join(known) or 'none'})")
+        spec = next(p for p in targets[0].effect.params if p.name == pname)
+        try:
+            number = float(value)
+        except ValueError:
+            raise SpecError(f"--param: {key} = '{value}' is not a number") from None
+        if not spec.lo <= number <= spec.hi:
+            raise SpecError(f"--param: {key} = {number:g} outside [{spec.lo:g}, {spec.hi:g}] {spec.unit}")
+        targets[0].parameters[pname] = number
+    return out
