@@ -492,6 +492,8 @@ def make_plan(model: mujoco.MjModel, exotendons: list[str], effects: list[Effect
         effect = inst.effect
         params = effect.defaults() | inst.parameters
         effect.install(plan, inst.location, params)
+    if effects:
+        mujoco.mj_setConst(plan.model, mujoco.MjData(plan.model))   # invweights (limit softness) as compiled
     return plan
 
 

@@ -195,21 +195,28 @@ def _tau_of(ctx: ScreenContext, inst: EffectInstance) -> np.ndarray:
 
 def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[MeasuredTrial],
              heldout_trials: list[MeasuredTrial] | None = None, n_refine: int = 4, workers: int | None = None,
-             max_effects: int = MAX_EFFECTS, effects: list[str] | None = None, progress=None) -> Diagnosis:
+             max_effects: int = MAX_EFFECTS, effects: list[str] | None = None, progress=None,
+             base: list[EffectInstance] | None = None) -> Diagnosis:
+    """Name what ``model`` (with the already-known ``base`` effects, e.g. an augmented model's listed
+    ones) lacks to reproduce ``fit_trials``; judged on ``heldout_trials``. ``effects``: restrict the
+    library to these names."""
     t_start = time.perf_counter()
+    base = list(base or [])
     heldout_trials = heldout_trials or []
     use_heldout = bool(heldout_trials)
     outputs = _outputs(fit_trials + heldout_trials)
     ctx = context_from_trials(model, fit_trials, exotendons)
+    for inst in base:
+        ctx.residual = ctx.residual - _tau_of(ctx, inst)
     workers = workers or min(2, os.cpu_count() or 1)
     t_screen = time.perf_counter() - t_start
 
-    nominal_r = residuals(model, exotendons, [], fit_trials, outputs, FIT_STRIDE)
-    nominal_held = residuals(model, exotendons, [], heldout_trials, outputs) if use_heldout else None
+    nominal_r = residuals(model, exotendons, base, fit_trials, outputs, FIT_STRIDE)
+    nominal_held = residuals(model, exotendons, base, heldout_trials, outputs) if use_heldout else None
     sigma = (noise_sd(nominal_held, len(heldout_trials[0].time_s)) if use_heldout
              else noise_sd(nominal_r, len(nominal_r) // (len(outputs) * len(fit_trials))))
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
-                        _rms_per_channel(model, exotendons, [], heldout_trials, outputs) if use_heldout else {})
+                        _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
     chosen, chosen_sd, current = [], [], nominal
     table, steps = [], []
     runner_up, distinguishable = None, True
@@ -220,7 +227,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
             screened = [s for s in screen(ctx, effects)
                         if (s.name, s.location) not in {(c.name, c.location) for c in chosen}]
             top = _distinct_top(screened, n_refine)
-            jobs = [(model, exotendons, list(chosen), s.instance(), fit_trials, heldout_trials, outputs) for s in top]
+            jobs = [(model, exotendons, base + chosen, s.instance(), fit_trials, heldout_trials, outputs) for s in top]
             refined = list(pool.map(_refine_job, jobs)) if pool else [_refine_job(j) for j in jobs]
             if progress:
                 progress(step, len(refined))

@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from fingerexo_cli.diagnose.augment import write_augmented
+from fingerexo_cli.diagnose.augment import listed_effects, write_augmented
 from fingerexo_cli.diagnose.effects import make_plan
 from fingerexo_cli.diagnose.identify import Diagnosis, diagnose
 from fingerexo_cli.diagnose.measured import MeasuredTrial, read_measured
@@ -52,10 +52,11 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
         raise DataError("diagnose: give at least one --measured FILE")
     fit = [read_measured(p, model, exotendons) for p in measured]
     held = [read_measured(p, model, exotendons) for p in holdout]
-    d: Diagnosis = diagnose(model, exotendons, fit, held, workers=workers, progress=progress)
+    _, known = listed_effects(model)          # a model augmented before: its listed effects are part of it
+    d: Diagnosis = diagnose(model, exotendons, fit, held, workers=workers, progress=progress, base=known)
     judged = held or fit
-    nominal = _simulate(model, exotendons, [], judged, d.outputs)
-    augmented = _simulate(model, exotendons, d.effects, judged, d.outputs)
+    nominal = _simulate(model, exotendons, known, judged, d.outputs)
+    augmented = _simulate(model, exotendons, known + d.effects, judged, d.outputs)
     out_dir.mkdir(parents=True, exist_ok=True)
     xml_path, yaml_path = write_augmented(model_path, model, exotendons, d.effects, out_dir)
     report = {

@@ -1,0 +1,110 @@
+"""The whole identification matrix of ``fingerexo diagnose`` (issue: discrepancy workflow).
+
+For every effect of the library at two magnitudes and two sensor-noise levels (0.2 and 1 deg), trials
+are synthesized with the effect hidden (two fitting trials and one held-out trial of 10 s, different
+multisine inputs), diagnosed, and scored: right effect and location named; fitted curve within 20 % RMS
+of the true one (at 0.2 deg); held-out gap against the noise-free truth shrunk by >= 70 %. Then: no
+hidden effect in 10 seeds (``none`` expected in >= 9), two effects hidden at once, and the run time
+of ``diagnose`` on 3 trials of 10 s. Prints tables and writes ``results/bench_diagnose.json``.
+
+    python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from fingerexo_cli.diagnose.effects import EffectInstance
+from fingerexo_cli.diagnose.matrix import CASES, NOISE_LEVELS_DEG, passes, run_case
+from fingerexo_cli.diagnose.run import exotendons_of
+from fingerexo_cli.model.build import load_model
+
+ROOT = Path(__file__).resolve().parents[1]
+TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 1.0}),
+               EffectInstance("cable_slack", "TE", {"slack_N": 0.5}))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="large magnitude, 0.2 deg only; 3 none seeds")
+    parser.add_argument("--effects", nargs="*", default=None)
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
+    args = parser.parse_args()
+    console = Console()
+    model = load_model(ROOT / "models" / "finger_exo.xml")
+    exo = exotendons_of(model)
+    cases = [c for c in CASES if not args.effects or c.name in args.effects]
+    magnitudes = ("large",) if args.quick else ("small", "large")
+    noises = NOISE_LEVELS_DEG[:1] if args.quick else NOISE_LEVELS_DEG
+    none_seeds = range(3) if args.quick else range(10)
+    rows = []
+    with Progress(console=console) as bar:
+        task = bar.add_task("identification matrix", total=len(cases) * len(magnitudes) * len(noises) + len(none_seeds) + 2)
+        for case in cases:
+            for magnitude in magnitudes:
+                for noise in noises:
+                    r = run_case(model, exo, [case.instance(magnitude)], noise)
+                    r |= {"effect": case.name, "location": case.location, "magnitude": magnitude, "noise_deg": noise,
+                          "pass": passes(r, noise)}
+                    rows.append(r)
+                    bar.advance(task)
+        nones = []
+        for seed in none_seeds:
+            r = run_case(model, exo, [], 1.0, seeds=(100 + 3 * seed, 101 + 3 * seed), heldout_seed=102 + 3 * seed)
+            nones.append(r)
+            bar.advance(task)
+        two = run_case(model, exo, list(TWO_EFFECTS), 0.2)
+        bar.advance(task)
+        start = time.perf_counter()
+        timing = run_case(model, exo, [cases[0].instance("large")], 0.2)
+        bar.advance(task)
+
+    table = Table(title="identification matrix: right effect and location / curve error / gap shrink")
+    for column in ("effect", "location", "magnitude", "noise deg", "named", "curve err", "gap shrink", "runner-up (z)", "pass", "s"):
+        table.add_column(column)
+    for r in rows:
+        err = next(iter(r["curve_error"].values()))
+        runner = r["runner_up"]
+        table.add_row(r["effect"], r["location"], r["magnitude"], f"{r['noise_deg']:g}",
+                      ", ".join(f"{e['name']}@{e['location']}" for e in r["named"]) or "none",
+                      f"{err:.3f}", f"{r['gap_shrink']:.2f}",
+                      f"{runner['name']}@{runner['location']} ({runner['z_behind']:.1f})" if runner else "-",
+                      "yes" if r["pass"] else "NO", f"{r['wall_s']:.0f}")
+    console.print(table)
+    hit = Table(title="hit rate per effect, noise level and magnitude")
+    hit.add_column("effect")
+    combos = [(m, n) for m in magnitudes for n in noises]
+    for m, n in combos:
+        hit.add_column(f"{m}, {n:g} deg")
+    for case in cases:
+        cells = []
+        for m, n in combos:
+            sel = [r for r in rows if r["effect"] == case.name and r["magnitude"] == m and r["noise_deg"] == n]
+            cells.append(f"{sum(r['pass'] for r in sel)}/{len(sel)}")
+        hit.add_row(case.name, *cells)
+    total = sum(r["pass"] for r in rows)
+    hit.add_row("all", f"{total}/{len(rows)}", *[""] * (len(combos) - 1))
+    console.print(hit)
+    n_none = sum(not r["named"] for r in nones)
+    console.print(f"no hidden effect (1 deg noise): 'none' in {n_none} of {len(nones)} seeds "
+                  f"(named instead: {[r['named'] for r in nones if r['named']]})")
+    console.print(f"two effects hidden ({', '.join(f'{e.name}@{e.location}' for e in TWO_EFFECTS)}): named "
+                  f"{[(e['name'], e['location']) for e in two['named']]}; both right: {two['named_right']}; "
+                  f"gap shrink {two['gap_shrink']:.2f}")
+    console.print(f"diagnose on 3 trials of 10 s (2 fitting + 1 held-out): {timing['wall_s']:.1f} s wall")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"matrix": rows, "none": nones, "two_effects": two,
+                                    "diagnose_wall_s": timing["wall_s"]}, indent=1, default=float))
+    console.print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
