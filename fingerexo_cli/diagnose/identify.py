@@ -256,7 +256,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                              "heldout_rms": float(np.sqrt(second.heldout_mse)) if use_heldout else None,
                              "z_behind": float(z)}
                 distinguishable = bool(z >= Z_DISTINCT)
-            chosen.append(best.new)
+            chosen.append(_simplest(best.new, best.sd))
             chosen_sd.append(best.sd)
             current = best
             ctx.residual = ctx.residual - _tau_of(ctx, best.new)
@@ -266,6 +266,14 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
             pool.shutdown()
     return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
                      {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma)
+
+
+def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
+    """A power-law damping exponent within 2 SD of 1 is reported as viscous (MJCF damping)."""
+    n = inst.parameters.get("exponent")
+    if inst.name == "joint_damping" and n is not None and abs(n - 1.0) <= 2.0 * sd.get("exponent", 0.0):
+        return EffectInstance(inst.name, inst.location, inst.parameters | {"exponent": 1.0})
+    return inst
 
 
 def _distinct_top(screened: list[ScreenResult], n: int) -> list[ScreenResult]:

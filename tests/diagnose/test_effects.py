@@ -174,3 +174,20 @@ def test_command_line_effects_are_checked(model):
                           ((["joint_damping"], ["pip"], ["mu=1"]), "matches 0 of the effects")]:
         with pytest.raises(SpecError, match=message):
             parse_effects(*args, model, EXO)
+
+
+def test_fingerexo_run_accepts_an_augmented_model_and_feels_its_listed_effect(model, tmp_path):
+    """A CMC trial on an augmented model: the listed PIP extension-end moment (it pushes PIP into
+    flexion near 0 deg) must be fought by the extensor exotendon TE, so TE pulls harder on average."""
+    from fingerexo_cli.spec.schema import TrialSpec
+    from fingerexo_cli.trial import run_trial
+
+    inst = EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.03, "k_flex_Nm": 0.0, "width_rad": 0.3})
+    xml, _ = write_augmented(MODELS / "finger_exo.xml", model, EXO, [inst], tmp_path)
+    base = {"trajectory": {"duration_s": 1.5, "frequency_hz": 0.25, "joints": {"mcp": {"amplitude_deg": 30.0},
+                                                                             "pip": {"amplitude_deg": 37.5}},
+                           "coupled": {"dip": {"source": "pip", "ratio": 0.6666667}}}}
+    nominal = run_trial(TrialSpec(model=MODELS / "finger_exo.xml", **base), want_series=False).metrics
+    augmented = run_trial(TrialSpec(model=xml, **base), want_series=False).metrics
+    assert nominal["status"] == "ok" and augmented["status"] == "ok", augmented.get("reason")
+    assert augmented["mean_force_N_TE"] > nominal["mean_force_N_TE"] * 1.05
