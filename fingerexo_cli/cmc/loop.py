@@ -234,6 +234,9 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         k_done = k + 1
     traj.wall_s = clock() - start
     traj.extras["qp_suboptimal_steps"] = np.array(n_suboptimal)
+    # QPs (the initial equilibrium's included) solved by the certified active-set step / by OSQP
+    traj.extras["qp_active_set_steps"] = np.array(qp.stats["active_set"])
+    traj.extras["qp_osqp_steps"] = np.array(qp.stats["osqp"])
     if hook is not None:
         traj.extras["device_tension_N"] = np.array(hook.tension_log) if hook.tension_log else np.zeros((0, 0))
         traj.extras["device_torque_Nm"] = np.array(device.history) if device.history else np.zeros((0, 0))

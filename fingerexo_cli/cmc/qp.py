@@ -12,6 +12,24 @@ per unit activation); the cost of e_hat_j is then w_j s_j^2. The "fast" target f
 rows given as ``hard`` (the tracked finger joints; joints without an actuator of their own, such as
 the exoskeleton's rocking links, stay soft, or the equality could not be met).
 The sparsity pattern never changes: P is diagonal, A = [[I, 0], [G/s, I], [0, I]] with G dense.
+
+Certified active-set step (``active_set=True``, the default). From one control interval to the next
+the QP barely changes and the set of activations at their bounds (antagonists at zero excitation,
+say) is mostly the same. Each solve therefore first fixes the variables that were at a bound in the
+previous solution and solves the equality-constrained QP on the free ones exactly, a dense KKT system
+of n_free + n_t rows in column-scaled variables x' = sqrt(2c) x (with the rows already scaled by s):
+
+    [ I      -G'^T ] [x'_F]   [ 0 ]        G' = (G_F / s) / sqrt(2 c_F),  r = (qdd* - qdd0 - G_B x_B) / s,
+    [ G'      D    ] [ nu ] = [ r ]        D_j = 1 / (2 w_j s_j^2) (0 for the rows the fast target holds),
+
+where nu_j = 2 w_j s_j^2 e_hat_j is the tracking row's multiplier. That saddle-point form is about as
+well conditioned as G' itself, not the 1e12 of the cost (the normal equations would square it). The
+result is used only if it is certified optimal for this step's QP (the KKT conditions, to OSQP's
+own tolerances): the free variables inside their bounds, the held rows met, the gradient
+2 c x - (G/s)^T nu zero on the free variables, non-negative where a variable sits at its lower bound
+and non-positive at its upper. Otherwise OSQP solves the step (warm-started from the previous
+step's solution, in OSQP's own primal and dual variables) and its active set is the next step's
+guess. ``stats`` counts both paths.
 No MuJoCo here.
 """
 
@@ -22,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.linalg.lapack import dgesv as _dgesv
 
 OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000, adaptive_rho_interval=25,
                      warm_starting=True, adaptive_rho=True, check_termination=10)
@@ -31,6 +50,13 @@ SOLVED = {"solved", "solved inaccurate"}
 # rest), so the iterate clipped to the bounds is used; with the fast target only if the primal
 # residual (scaled row units) is below PRIMAL_FEASIBLE. Such steps are counted (``suboptimal``).
 PRIMAL_FEASIBLE = 1e-6
+# Certificate of the active-set step (see the module docstring): bounds met to BOUND_TOL (activation
+# units; the point is then clipped), held rows and stationarity to KKT_TOL relative to the size of
+# their terms (as OSQP's eps_rel), the multiplier signs of the variables held at a bound to KKT_TOL.
+BOUND_TOL = 1e-9
+KKT_TOL = 1e-7
+# A variable of an OSQP solution within this share of its range of a bound is taken as at the bound.
+ACTIVE_TOL = 1e-7
 
 
 @dataclass
@@ -43,7 +69,8 @@ class QPResult:
 
 
 class TrackingQP:
-    def __init__(self, n_x: int, n_t: int, fast: bool = False, hard: np.ndarray | None = None):
+    def __init__(self, n_x: int, n_t: int, fast: bool = False, hard: np.ndarray | None = None,
+                 active_set: bool = True):
         self.n_x, self.n_t, self.fast = n_x, n_t, fast
         hard = np.ones(n_t, dtype=bool) if hard is None else np.asarray(hard, dtype=bool)
         n = n_x + n_t
@@ -66,6 +93,13 @@ class TrackingQP:
         self._solver = osqp.OSQP()
         self._solver.setup(P=p_pattern, q=np.zeros(n), A=a_matrix, l=-np.ones(len(self._lower)),
                            u=np.ones(len(self._upper)), **OSQP_SETTINGS)
+        self.active_set = active_set
+        self._hard = hard & fast
+        self._n_hard = int(np.count_nonzero(self._hard))
+        self._at_lo: np.ndarray | None = None      # previous solution's active set
+        self._at_hi: np.ndarray | None = None
+        self._warm: tuple | None = None     # (x, e_hat, nu, grad) of a step OSQP did not see
+        self.stats = {"active_set": 0, "osqp": 0}
 
     @staticmethod
     def _csc_coordinates(matrix: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
@@ -77,15 +111,29 @@ class TrackingQP:
         """``gain`` (n_t, n_x) = G; ``rhs`` = qdd* - qdd0; ``cost`` per x (1 in Eq. 3)."""
         n_x, n_t = self.n_x, self.n_t
         scale = np.maximum(np.abs(gain).max(axis=1), 1e-12)
-        self._a_dense[n_x:n_x + n_t, :n_x] = gain / scale[:, None]
+        g_hat = gain / scale[:, None]
+        r_hat = rhs / scale
+        if self.active_set and self._at_lo is not None:
+            x = self._active_set_step(g_hat, r_hat, scale, x_lo, x_hi, weights, cost)
+            if x is not None:
+                self.stats["active_set"] += 1
+                return QPResult(x=x, error=rhs - gain @ x, status="solved (active set)", ok=True)
+        self.stats["osqp"] += 1
+        self._a_dense[n_x:n_x + n_t, :n_x] = g_hat
         self._p_diag[:n_x] = 2.0 * cost
         self._p_diag[n_x:] = 2.0 * weights * scale**2
         self._lower[:n_x] = x_lo
         self._upper[:n_x] = x_hi
-        self._lower[n_x:n_x + n_t] = rhs / scale
-        self._upper[n_x:n_x + n_t] = rhs / scale
+        self._lower[n_x:n_x + n_t] = r_hat
+        self._upper[n_x:n_x + n_t] = r_hat
         self._solver.update(Px=self._p_diag, Ax=self._a_dense[self._a_rows, self._a_cols],
                             l=self._lower, u=self._upper)
+        if self._warm is not None:
+            # OSQP's variables at the previous step's solution: z = [x, e_hat], P z + A^T y = 0
+            x_prev, e_prev, nu, grad = self._warm
+            self._solver.warm_start(x=np.concatenate([x_prev, e_prev]),
+                                    y=np.concatenate([-grad, -nu, np.where(self._hard, nu, 0.0)]))
+            self._warm = None
         result = self._solver.solve(raise_error=False)
         status = str(result.info.status)
         finite = result.x is not None and np.all(np.isfinite(result.x))
@@ -93,7 +141,64 @@ class TrackingQP:
             not self.fast or result.info.prim_res < PRIMAL_FEASIBLE)
         ok = finite and (status in SOLVED or suboptimal)
         if not ok:
+            self._at_lo = self._at_hi = None
             return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan), status=status, ok=False)
         x = np.clip(result.x[:n_x], x_lo, x_hi)
+        band = ACTIVE_TOL * np.maximum(x_hi - x_lo, 1.0)
+        self._at_lo = x <= x_lo + band
+        self._at_hi = (x >= x_hi - band) & ~self._at_lo
         error = rhs - gain @ x
         return QPResult(x=x, error=error, status=status, ok=True, suboptimal=suboptimal)
+
+    def _active_set_step(self, g_hat, r_hat, scale, x_lo, x_hi, weights, cost) -> np.ndarray | None:
+        """The exact solution with the previous step's active set, or None where it is not certified
+        optimal for this QP (module docstring)."""
+        n_t, hard = self.n_t, self._hard
+        fixed = x_hi <= x_lo
+        at_lo = self._at_lo & ~fixed
+        at_hi = self._at_hi & ~fixed
+        held = fixed | at_lo | at_hi
+        free = ~held
+        x = x_lo.copy()
+        x[at_hi] = x_hi[at_hi]
+        f = free.nonzero()[0]
+        n_f = f.size
+        if n_f < self._n_hard:
+            return None
+        n = n_f + n_t
+        sq = np.sqrt(2.0 * cost[f])
+        g_free = g_hat[:, f] / sq
+        w_s2 = 2.0 * weights * scale**2
+        kkt = np.zeros((n, n))
+        kkt.flat[:n_f * (n + 1):n + 1] = 1.0
+        kkt[:n_f, n_f:] = -g_free.T
+        kkt[n_f:, :n_f] = g_free
+        kkt.flat[n_f * (n + 1)::n + 1] = np.where(hard, 0.0, 1.0 / w_s2)
+        b = np.zeros(n)
+        b[n_f:] = r_hat - g_hat[:, held] @ x[held]
+        _, _, sol, info = _dgesv(kkt, b, overwrite_a=True, overwrite_b=True)
+        if info != 0:
+            return None
+        x[f] = sol[:n_f] / sq
+        # Certificate. The rows are about rank-deficient (the exoskeleton's rocking follows the finger),
+        # so most of nu lies where G^T does not see it, and e_hat = r_hat - G x is not accurate enough
+        # to recompute it from (w s^2 ~ 1e14): the solve's nu is used; x is then the exact optimum of
+        # this QP with r_hat moved by ``residual``, which must be within OSQP's primal tolerance.
+        # Comparisons are written so that a NaN fails them.
+        if not ((x[f] >= x_lo[f] - BOUND_TOL).all() and (x[f] <= x_hi[f] + BOUND_TOL).all()):
+            return None
+        nu = sol[n_f:]
+        e_hat = r_hat - g_hat @ x
+        residual = e_hat - np.where(hard, 0.0, nu / w_s2)
+        if not (np.abs(residual) <= KKT_TOL * (1.0 + np.abs(r_hat))).all():
+            return None
+        cost_grad = 2.0 * cost * x
+        grad = cost_grad - g_hat.T @ nu
+        tol = KKT_TOL * (1.0 + np.abs(cost_grad).max())
+        # free: |grad| <= tol; at the lower bound grad >= -tol; at the upper -grad >= -tol; fixed: none
+        signed = np.where(free, -np.abs(grad), np.where(at_lo, grad, np.where(at_hi, -grad, 0.0)))
+        if not (signed >= -tol).all():
+            return None
+        np.clip(x, x_lo, x_hi, out=x)
+        self._warm = (x, e_hat, nu, np.where(free, 0.0, grad))
+        return x
