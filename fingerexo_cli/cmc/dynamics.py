@@ -157,6 +157,14 @@ class ActivationDynamics:
         self._chunks = [min(ACTIVATION_CHUNK, self.n_steps - i) for i in range(0, self.n_steps, ACTIVATION_CHUNK)]
         self._dt_rise = self.dt / np.maximum(self.tau_rise, 1e-9)
         self._dt_fall = self.dt / np.maximum(self.tau_fall, 1e-9)
+        # tau's activation factor 0.5 + 1.5 a (muscles) or 1 (filters) as s0 + s1 a
+        self._s0 = np.where(self.is_muscle, 0.5, 1.0)
+        self._s1 = np.where(self.is_muscle, 1.5, 0.0)
+        # With every per-step rate below 1 (dt < tau / 2 rising, dt < tau_deact / 2 falling for muscles)
+        # the Euler factor 1 - rate never needs its floor at 0 and an activation inside [0, 1] stays there.
+        s_max = np.where(self.is_muscle, 2.0, 1.0)
+        s_min = np.where(self.is_muscle, 0.5, 1.0)
+        self._rates_below_one = bool(np.all(self._dt_rise / s_min < 1.0) and np.all(self._dt_fall * s_max < 1.0))
 
     def current(self, data: mujoco.MjData) -> np.ndarray:
         """Current activation (or the last control, for actuators without a state)."""
@@ -169,13 +177,34 @@ class ActivationDynamics:
         together): MuJoCo's Euler recursion of its activation dynamics, step by step, since tau
         depends on the activation as it rises or falls."""
         u = np.minimum(np.maximum(u, 0.0), 1.0)
-        a = np.broadcast_to(np.asarray(a0, dtype=float), u.shape).copy()
-        muscle = self.is_muscle
+        a = np.empty(u.shape)
+        a[...] = a0
+        # With u constant the activation moves monotonically towards it and never crosses it (the
+        # Euler factor is in [0, 1]), so whether it rises or falls is settled at the start; tau is
+        # refreshed every CHUNK steps, within a chunk the recursion is exact.
+        rising = u > a
+        k_rise = np.where(rising, self._dt_rise, 0.0)
+        k_fall = np.where(rising, 0.0, self._dt_fall)
+        # inside [0, 1] (and rates below 1) the activation cannot leave [0, 1]: no clipping needed
+        clip = not (self._rates_below_one and a.min() >= 0.0 and a.max() <= 1.0)
+        d = a - u
+        s, t = np.empty(u.shape), np.empty(u.shape)
         for steps in self._chunks:
-            # tau is refreshed every CHUNK steps; within a chunk the Euler recursion is exact
-            scale = np.where(muscle, 0.5 + 1.5 * np.minimum(np.maximum(a, 0.0), 1.0), 1.0)
-            rate = np.where(u > a, self._dt_rise / scale, self._dt_fall * scale)
-            a = u + (a - u) * np.maximum(1.0 - rate, 0.0) ** steps
+            if clip:
+                np.minimum(np.maximum(a, 0.0), 1.0, out=s)
+                np.multiply(s, self._s1, out=s)
+            else:
+                np.multiply(a, self._s1, out=s)
+            s += self._s0                                   # tau factor: 0.5 + 1.5 a, or 1
+            np.divide(k_rise, s, out=t)
+            s *= k_fall
+            t += s                                          # rate: dt/tau_rise/s or dt/tau_fall*s
+            np.subtract(1.0, t, out=t)
+            if clip:
+                np.maximum(t, 0.0, out=t)
+            d *= t**steps
+            np.add(u, d, out=a)
+            np.subtract(a, u, out=d)
         return np.where(self.has_state, a, u)
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
