@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 
 VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
@@ -58,6 +59,12 @@ class Linearizer:
         self._scratch = mujoco.MjData(model)
         self._f_base = np.zeros(model.nv)
         self._simple_dofs = bool(np.all(model.jnt_type[model.dof_jntid] >= int(mujoco.mjtJoint.mjJNT_SLIDE)))
+        self._dof_qposadr = model.jnt_qposadr[model.dof_jntid].astype(int)
+        # The forces differentiated for K need only the kinematics, tendons and actuator transmission
+        # of the position stage (not the mass matrix, collisions or constraints); flexes need the rest.
+        self._position_stage_light = model.nflex == 0
+        self._f_pert = np.zeros(model.nv)
+        self._solve_rhs = np.zeros((model.nv, model.nu + 1))
         self.moment = np.zeros((model.nu, model.nv))
         self.force_per_unit = np.zeros(model.nu)
         self.force_at_zero = np.zeros(model.nu)
@@ -107,20 +114,34 @@ class Linearizer:
             self._stiffness(data)
             lhs = self.mass - h * self.damping - h * h * self.stiffness
             self._frc[0] += h * (self.stiffness @ data.qvel)
-            solved = np.linalg.solve(lhs, np.vstack([self._rhs, self._frc]).T).T
-            self.qacc_per_unit[:] = solved[:-1]
-            self.qacc0[:] = solved[-1]
+            b = self._solve_rhs
+            b[:, :-1] = self._rhs.T
+            b[:, -1] = self._frc[0]
+            _, _, solved, info = _dgesv(lhs, b, overwrite_a=True)
+            if info != 0:
+                raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K")
+            self.qacc_per_unit[:] = solved[:, :-1].T
+            self.qacc0[:] = solved[:, -1]
         else:
             mujoco.mj_solveM(m, data, self.qacc_per_unit, self._rhs)
             mujoco.mj_solveM(m, data, self._qacc0, self._frc)
             self.qacc0[:] = self._qacc0[0]
 
 
-    def _smooth_force(self, scratch: mujoco.MjData) -> np.ndarray:
-        mujoco.mj_fwdPosition(self.model, scratch)
-        mujoco.mj_fwdVelocity(self.model, scratch)
-        mujoco.mj_fwdActuation(self.model, scratch)
-        return scratch.qfrc_passive - scratch.qfrc_bias + scratch.qfrc_actuator
+    def _smooth_force(self, scratch: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+        m = self.model
+        if self._position_stage_light:
+            mujoco.mj_kinematics(m, scratch)
+            mujoco.mj_comPos(m, scratch)
+            mujoco.mj_tendon(m, scratch)
+            mujoco.mj_transmission(m, scratch)
+        else:
+            mujoco.mj_fwdPosition(m, scratch)
+        mujoco.mj_fwdVelocity(m, scratch)
+        mujoco.mj_fwdActuation(m, scratch)
+        np.subtract(scratch.qfrc_passive, scratch.qfrc_bias, out=out)
+        out += scratch.qfrc_actuator
+        return out
 
     def _stiffness(self, data: mujoco.MjData) -> None:
         """K = d(qfrc_passive - qfrc_bias + qfrc_actuator)/dqpos at the current activations (forward
@@ -128,16 +149,19 @@ class Linearizer:
         if not self._simple_dofs:
             self.stiffness[:] = 0.0
             return
-        m, s = self.model, self._scratch
+        s = self._scratch
         s.qpos[:] = data.qpos
         s.qvel[:] = data.qvel
         s.act[:] = data.act
         s.ctrl[:] = data.ctrl
-        base = self._smooth_force(s).copy()
-        for dof in range(m.nv):
-            adr = m.jnt_qposadr[m.dof_jntid[dof]]
+        base = self._smooth_force(s, self._f_base)
+        f = self._f_pert
+        for dof, adr in enumerate(self._dof_qposadr):
             s.qpos[adr] += POSITION_STEP
-            self.stiffness[:, dof] = (self._smooth_force(s) - base) / POSITION_STEP
+            self._smooth_force(s, f)
+            f -= base
+            f /= POSITION_STEP
+            self.stiffness[:, dof] = f
             s.qpos[adr] = data.qpos[adr]
 
 
