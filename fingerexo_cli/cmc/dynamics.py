@@ -232,19 +232,24 @@ class ActivationDynamics:
         return np.where(self.has_state, a, u)
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self.final_activation(a0, np.stack([u_lo, u_hi]))
+        u = np.empty((2, len(u_lo)))
+        u[0] = u_lo
+        u[1] = u_hi
+        lo, hi = self.final_activation(a0, u)
         return np.minimum(lo, hi), np.maximum(lo, hi)
 
     def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
         """Excitation whose final activation is ``a_target``: the first-order solution with tau at the
         interval's mean activation, then one secant step on the exact recursion."""
         a_mid = np.minimum(np.maximum(0.5 * (a0 + a_target), 0.0), 1.0)
-        scale = np.where(self.is_muscle, 0.5 + 1.5 * a_mid, 1.0)
+        scale = self._s0 + self._s1 * a_mid                              # 0.5 + 1.5 a, or 1
         rate = np.where(a_target > a0, self._dt_rise / scale, self._dt_fall * scale)
         gain = 1.0 - np.maximum(1.0 - rate, 0.0) ** self.n_steps       # d a_T / d u, first order
         gain = np.maximum(gain, 1e-12)
         u0 = (a_target - a0 * (1.0 - gain)) / gain
-        probe = np.stack([u0, u0 + 1e-3])
+        probe = np.empty((2, len(u0)))
+        probe[0] = u0
+        np.add(u0, 1e-3, out=probe[1])
         reached = self.final_activation(a0, probe)
         slope = np.maximum((reached[1] - reached[0]) / 1e-3, 1e-6)
         u = u0 + (a_target - reached[0]) / slope

@@ -98,7 +98,7 @@ class TrackingQP:
         self._n_hard = int(np.count_nonzero(self._hard))
         self._at_lo: np.ndarray | None = None      # previous solution's active set
         self._at_hi: np.ndarray | None = None
-        self._warm: tuple | None = None     # (x, e_hat, nu, grad) of a step OSQP did not see
+        self._warm: tuple | None = None     # (x, e_hat, nu, grad, free) of a step OSQP did not see
         self.stats = {"active_set": 0, "osqp": 0}
 
     @staticmethod
@@ -130,9 +130,9 @@ class TrackingQP:
                             l=self._lower, u=self._upper)
         if self._warm is not None:
             # OSQP's variables at the previous step's solution: z = [x, e_hat], P z + A^T y = 0
-            x_prev, e_prev, nu, grad = self._warm
+            x_prev, e_prev, nu, grad, free = self._warm
             self._solver.warm_start(x=np.concatenate([x_prev, e_prev]),
-                                    y=np.concatenate([-grad, -nu, np.where(self._hard, nu, 0.0)]))
+                                    y=np.concatenate([np.where(free, 0.0, -grad), -nu, np.where(self._hard, nu, 0.0)]))
             self._warm = None
         result = self._solver.solve(raise_error=False)
         status = str(result.info.status)
@@ -153,52 +153,56 @@ class TrackingQP:
     def _active_set_step(self, g_hat, r_hat, scale, x_lo, x_hi, weights, cost) -> np.ndarray | None:
         """The exact solution with the previous step's active set, or None where it is not certified
         optimal for this QP (module docstring)."""
-        n_t, hard = self.n_t, self._hard
+        n_t = self.n_t
         fixed = x_hi <= x_lo
-        at_lo = self._at_lo & ~fixed
-        at_hi = self._at_hi & ~fixed
+        movable = ~fixed
+        at_lo = self._at_lo & movable
+        at_hi = self._at_hi & movable
         held = fixed | at_lo | at_hi
         free = ~held
-        x = x_lo.copy()
-        x[at_hi] = x_hi[at_hi]
         f = free.nonzero()[0]
         n_f = f.size
         if n_f < self._n_hard:
             return None
         n = n_f + n_t
+        x = np.where(at_hi, x_hi, x_lo)
         sq = np.sqrt(2.0 * cost[f])
         g_free = g_hat[:, f] / sq
-        w_s2 = 2.0 * weights * scale**2
+        inv_w_s2 = 0.5 / (weights * scale**2)      # D; 0 on the held rows
+        if self._n_hard:
+            inv_w_s2[self._hard] = 0.0
         kkt = np.zeros((n, n))
-        kkt.flat[:n_f * (n + 1):n + 1] = 1.0
-        kkt[:n_f, n_f:] = -g_free.T
+        diagonal = np.ones(n)
+        diagonal[n_f:] = inv_w_s2
+        kkt.flat[::n + 1] = diagonal
         kkt[n_f:, :n_f] = g_free
-        kkt.flat[n_f * (n + 1)::n + 1] = np.where(hard, 0.0, 1.0 / w_s2)
+        np.negative(g_free.T, out=kkt[:n_f, n_f:])
         b = np.zeros(n)
-        b[n_f:] = r_hat - g_hat[:, held] @ x[held]
+        np.subtract(r_hat, g_hat[:, held] @ x[held], out=b[n_f:])
         _, _, sol, info = _dgesv(kkt, b, overwrite_a=True, overwrite_b=True)
         if info != 0:
             return None
-        x[f] = sol[:n_f] / sq
+        x_free = sol[:n_f] / sq
         # Certificate. The rows are about rank-deficient (the exoskeleton's rocking follows the finger),
         # so most of nu lies where G^T does not see it, and e_hat = r_hat - G x is not accurate enough
         # to recompute it from (w s^2 ~ 1e14): the solve's nu is used; x is then the exact optimum of
         # this QP with r_hat moved by ``residual``, which must be within OSQP's primal tolerance.
         # Comparisons are written so that a NaN fails them.
-        if not ((x[f] >= x_lo[f] - BOUND_TOL).all() and (x[f] <= x_hi[f] + BOUND_TOL).all()):
+        if not (((x_free - x_lo[f]) >= -BOUND_TOL).all() and ((x_hi[f] - x_free) >= -BOUND_TOL).all()):
             return None
+        x[f] = x_free
         nu = sol[n_f:]
         e_hat = r_hat - g_hat @ x
-        residual = e_hat - np.where(hard, 0.0, nu / w_s2)
-        if not (np.abs(residual) <= KKT_TOL * (1.0 + np.abs(r_hat))).all():
+        if not (np.abs(e_hat - nu * inv_w_s2) <= KKT_TOL * (1.0 + np.abs(r_hat))).all():
             return None
         cost_grad = 2.0 * cost * x
         grad = cost_grad - g_hat.T @ nu
         tol = KKT_TOL * (1.0 + np.abs(cost_grad).max())
-        # free: |grad| <= tol; at the lower bound grad >= -tol; at the upper -grad >= -tol; fixed: none
-        signed = np.where(free, -np.abs(grad), np.where(at_lo, grad, np.where(at_hi, -grad, 0.0)))
-        if not (signed >= -tol).all():
+        # free: |grad| <= tol; at the lower bound grad >= -tol, at the upper -grad >= -tol; fixed: none
+        sign = at_lo.astype(float)
+        sign -= at_hi
+        if not ((grad * sign >= -tol).all() and (np.abs(grad[f]) <= tol).all()):
             return None
-        np.clip(x, x_lo, x_hi, out=x)
-        self._warm = (x, e_hat, nu, np.where(free, 0.0, grad))
+        np.minimum(np.maximum(x, x_lo, out=x), x_hi, out=x)
+        self._warm = (x, e_hat, nu, grad, free)
         return x
