@@ -13,23 +13,27 @@ rows given as ``hard`` (the tracked finger joints; joints without an actuator of
 the exoskeleton's rocking links, stay soft, or the equality could not be met).
 The sparsity pattern never changes: P is diagonal, A = [[I, 0], [G/s, I], [0, I]] with G dense.
 
-Certified active-set step (``active_set=True``, the default). From one control interval to the next
-the QP barely changes and the set of activations at their bounds (antagonists at zero excitation,
-say) is mostly the same. Each solve therefore first fixes the variables that were at a bound in the
-previous solution and solves the equality-constrained QP on the free ones exactly, a dense KKT system
-of n_free + n_t rows in column-scaled variables x' = sqrt(2c) x (with the rows already scaled by s):
+Certified active-set step (``active_set=True``; the default is ``ACTIVE_SET``). From one control
+interval to the next the QP barely changes and the set of activations at their bounds (antagonists at
+zero excitation, say) is mostly the same. Each solve therefore first holds the variables that were at
+a bound in the previous solution and solves the equality-constrained QP on the free ones exactly, a
+dense KKT system of n_free + n_t rows in column-scaled variables x' = sqrt(2c) x (rows scaled by s):
 
     [ I      -G'^T ] [x'_F]   [ 0 ]        G' = (G_F / s) / sqrt(2 c_F),  r = (qdd* - qdd0 - G_B x_B) / s,
     [ G'      D    ] [ nu ] = [ r ]        D_j = 1 / (2 w_j s_j^2) (0 for the rows the fast target holds),
 
 where nu_j = 2 w_j s_j^2 e_hat_j is the tracking row's multiplier. That saddle-point form is about as
 well conditioned as G' itself, not the 1e12 of the cost (the normal equations would square it). The
-result is used only if it is certified optimal for this step's QP (the KKT conditions, to OSQP's
-own tolerances): the free variables inside their bounds, the held rows met, the gradient
-2 c x - (G/s)^T nu zero on the free variables, non-negative where a variable sits at its lower bound
-and non-positive at its upper. Otherwise OSQP solves the step (warm-started from the previous
-step's solution, in OSQP's own primal and dual variables) and its active set is the next step's
-guess. ``stats`` counts both paths.
+result is used only if it is certified optimal for this step's QP, the KKT conditions to OSQP's own
+tolerances: the free variables inside their bounds (BOUND_TOL), the rows met (e_hat = D nu, to
+KKT_TOL: x is then the exact optimum of this QP with r moved by at most that), the gradient
+2 c x - (G/s)^T nu zero on the free variables, >= 0 where a variable sits at its lower bound and <= 0
+at its upper (to KKT_TOL relative to the cost gradient). Otherwise OSQP solves the step, warm-started
+from the previous step's solution in its own primal and dual variables, and its active set is the
+next step's guess. ``stats`` counts both paths. On the healthy trial's QPs 96 % of the steps take
+the active-set step, which agrees with OSQP run to 1e-12 (and polished) to 2e-10 in activation;
+OSQP at the CMC's 1e-7 is off by up to 5e-4 there (tests/cmc/test_qp.py has the same comparison on
+random QPs of this structure).
 No MuJoCo here.
 """
 
@@ -57,6 +61,9 @@ BOUND_TOL = 1e-9
 KKT_TOL = 1e-7
 # A variable of an OSQP solution within this share of its range of a bound is taken as at the bound.
 ACTIVE_TOL = 1e-7
+# Default of ``TrackingQP(active_set=None)``: the certified active-set step before OSQP (the benchmark
+# turns it off to time OSQP alone in the same run).
+ACTIVE_SET = True
 
 
 @dataclass
@@ -70,7 +77,7 @@ class QPResult:
 
 class TrackingQP:
     def __init__(self, n_x: int, n_t: int, fast: bool = False, hard: np.ndarray | None = None,
-                 active_set: bool = True):
+                 active_set: bool | None = None):
         self.n_x, self.n_t, self.fast = n_x, n_t, fast
         hard = np.ones(n_t, dtype=bool) if hard is None else np.asarray(hard, dtype=bool)
         n = n_x + n_t
@@ -93,7 +100,7 @@ class TrackingQP:
         self._solver = osqp.OSQP()
         self._solver.setup(P=p_pattern, q=np.zeros(n), A=a_matrix, l=-np.ones(len(self._lower)),
                            u=np.ones(len(self._upper)), **OSQP_SETTINGS)
-        self.active_set = active_set
+        self.active_set = ACTIVE_SET if active_set is None else bool(active_set)
         self._hard = hard & fast
         self._n_hard = int(np.count_nonzero(self._hard))
         self._at_lo: np.ndarray | None = None      # previous solution's active set
