@@ -36,6 +36,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="large magnitude, 0.2 deg only; 3 none seeds")
     parser.add_argument("--effects", nargs="*", default=None)
+    parser.add_argument("--noise", nargs="*", type=float, default=None, help="noise levels, deg (default 0.2 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
     args = parser.parse_args()
     console = Console()
@@ -43,7 +44,7 @@ def main() -> None:
     exo = exotendons_of(model)
     cases = [c for c in CASES if not args.effects or c.name in args.effects]
     magnitudes = ("large",) if args.quick else ("small", "large")
-    noises = NOISE_LEVELS_DEG[:1] if args.quick else NOISE_LEVELS_DEG
+    noises = args.noise or (NOISE_LEVELS_DEG[:1] if args.quick else NOISE_LEVELS_DEG)
     none_seeds = range(3) if args.quick else range(10)
     rows = []
     with Progress(console=console) as bar:

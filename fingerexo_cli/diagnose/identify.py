@@ -31,7 +31,7 @@ from scipy.optimize import least_squares
 from fingerexo_cli.diagnose.effects import LIBRARY, EffectInstance, make_plan
 from fingerexo_cli.diagnose.measured import MeasuredTrial
 from fingerexo_cli.diagnose.replay import replay
-from fingerexo_cli.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, screen
+from fingerexo_cli.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, robust_noise_sd, screen
 
 MIN_GAIN = 0.05
 Z_SIGNIFICANT = 4.0
@@ -100,12 +100,11 @@ def _effective_n(r: np.ndarray) -> float:
 
 
 def noise_sd(r: np.ndarray, block: int) -> float:
-    """Sensor-noise SD from a residual's second differences, var(d2 e) = 6 sigma^2 for white noise
-    (the smooth model gap contributes (2 pi f / rate)^4 of its variance: nothing at these rates).
+    """Sensor-noise SD from a residual's second differences (:func:`.screen.robust_noise_sd`; the smooth
+    model gap contributes (2 pi f / rate)^4 of its variance, and the median ignores its transients).
     ``block``: the length of each channel's segment in ``r`` (differences do not cross segments)."""
     segments = r.reshape(-1, block)
-    d2 = np.diff(segments, n=2, axis=1)
-    return float(np.sqrt(np.mean(d2**2) / 6.0))
+    return robust_noise_sd(np.diff(segments, n=2, axis=1).ravel())
 
 
 def paired_z(r_a: np.ndarray, r_b: np.ndarray, sigma: float) -> float:

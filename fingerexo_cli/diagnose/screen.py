@@ -9,7 +9,8 @@ forces at the measured excitations, and the measured tensions along the exotendo
 the force of whatever the model lacks. Each effect gives tau_eff linear in its parameters at fixed
 shape (:meth:`Effect.regressors`); rows are weighted per dof by 1 / (dF/dq), so the residual reads as
 an equivalent angle (rad), and rows of a limited joint within LIMIT_MARGIN_RAD of its limit are left
-out (MuJoCo's soft limit makes the inverse force there hypersensitive to the angle).
+out (MuJoCo's soft limit makes the inverse force there hypersensitive to the angle). The smoothing
+window widens when the angles' second differences show more than NOISY_DEG of sensor noise.
 """
 
 from __future__ import annotations
@@ -26,8 +27,16 @@ from fingerexo_cli.diagnose.effects import LIBRARY, Effect, EffectInstance
 from fingerexo_cli.diagnose.measured import MeasuredTrial
 
 LIMIT_MARGIN_RAD = np.deg2rad(4.0)
-SMOOTHING_WINDOW_S = 0.15
+SMOOTHING_WINDOW_S = 0.15          # Savitzky-Golay window for low sensor noise ...
+NOISY_WINDOW_S = 0.25              # ... and above NOISY_DEG (accelerations from noisy angles need more smoothing)
+NOISY_DEG = 0.5
 ANGLE_STEP_RAD = 1e-4
+
+
+def robust_noise_sd(d2: np.ndarray) -> float:
+    """White-noise SD from second differences, var(d2 e) = 6 sigma^2, robust to the signal's own
+    fast transients: the median of a chi-square(1) variable is 0.4549 of its mean."""
+    return float(np.sqrt(np.median(d2**2) / 0.4549 / 6.0))
 
 
 @dataclass
@@ -126,7 +135,9 @@ def context_from_trials(model: mujoco.MjModel, trials: list[MeasuredTrial], exot
     qs, vs, as_, ts, ex = [], [], [], [], {}
     for trial in trials:
         dt = float(np.median(np.diff(trial.time_s)))
-        window = max(5, int(round(SMOOTHING_WINDOW_S / dt)) | 1)
+        d2 = np.concatenate([np.diff(q, n=2) for q in trial.angle_rad.values()])
+        noise_deg = np.rad2deg(robust_noise_sd(d2))
+        window = max(5, int(round((SMOOTHING_WINDOW_S if noise_deg < NOISY_DEG else NOISY_WINDOW_S) / dt)) | 1)
         qpos = np.tile(model.qpos0, (len(trial.time_s), 1))
         qvel = np.zeros((len(trial.time_s), model.nv))
         qacc = np.zeros_like(qvel)
