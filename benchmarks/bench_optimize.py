@@ -37,10 +37,14 @@ def grid_objective(table: pd.DataFrame) -> pd.Series:
     return value.where(ok)
 
 
-def problem(folder: Path, n: int, seed: int, refine: float) -> Path:
+def problem(folder: Path, n: int, seed: int, refine: float, lattice: bool = False) -> Path:
+    variables = {"k1": {"low": 250, "high": 750}, "k2": {"low": 250, "high": 750},
+                 "k3": {"low": 250, "high": 1000}, "k4": {"low": 250, "high": 1100}}
+    if lattice:      # the grid's own lattice: k1, k2 in steps of 250, k3, k4 in steps of 50 N/m
+        for name, step in (("k1", 250), ("k2", 250), ("k3", 50), ("k4", 50)):
+            variables[name]["step"] = step
     body = {"trial": str(REPO / "configs" / "healthy.yaml"),
-            "variables": {"k1": {"low": 250, "high": 750}, "k2": {"low": 250, "high": 750},
-                          "k3": {"low": 250, "high": 1000}, "k4": {"low": 250, "high": 1100}},
+            "variables": variables,
             "objective": {"terms": WEIGHTS}, "constraints": [{"metric": "reserve_ratio", "max": RESERVE_MAX}],
             "n_trials": n, "seed": seed, "n_startup_trials": 20, "refine_fraction": refine}
     path = folder / "bench_optimize.yaml"
@@ -57,6 +61,8 @@ def main() -> None:
     parser.add_argument("--executor", default="process")
     parser.add_argument("--refine", type=float, default=0.5,
                         help="share of the evaluations for the compass search after TPE (0: TPE only)")
+    parser.add_argument("--lattice", action="store_true",
+                        help="search the grid's own lattice (catalogue springs in 50 N/m steps) instead of the continuous box")
     args = parser.parse_args()
     if args.n > GRID_POINTS // 5:
         parser.error(f"--n {args.n}: more than 20 % of the grid's {GRID_POINTS} evaluations")
@@ -66,7 +72,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        summary = run_optimization(problem(Path(tmp), args.n, args.seed, args.refine), Path(tmp) / "out", workers=args.workers,
+        summary = run_optimization(problem(Path(tmp), args.n, args.seed, args.refine, args.lattice), Path(tmp) / "out", workers=args.workers,
                                    executor=args.executor, progress=False)
         wall_s = time.perf_counter() - start
     rows = pd.DataFrame(summary.rows).sort_values("eval")

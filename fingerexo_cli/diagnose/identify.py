@@ -11,7 +11,8 @@
    from the residuals' second differences). The runner-up is "within the noise" when the same z
    against the winner is below Z_DISTINCT: the data cannot tell the two apart, and both are reported.
 4. Greedy second step: the inverse-dynamics residual less the named effect's force is screened again,
-   and another effect is added while held-out error still improves significantly.
+   and another effect is added while held-out error still improves significantly (skipped when what
+   is left of the mean squared error above the noise, mse - sigma^2, is below MIN_GAIN of it).
 
 Parameter uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, inflated by N/N_eff
 for the residuals' autocorrelation.
@@ -259,6 +260,10 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
             chosen_sd.append(best.sd)
             current = best
             ctx.residual = ctx.residual - _tau_of(ctx, best.new)
+            if _at_noise_floor(current, use_heldout, sigma):
+                steps.append({"step": step + 2, "best": None, "significant": False,
+                              "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
+                break
     finally:
         ctx.residual = residual_backup
         if pool:
@@ -277,6 +282,12 @@ def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
 
 def _distinct_top(screened: list[ScreenResult], n: int) -> list[ScreenResult]:
     return screened[:n]
+
+
+def _at_noise_floor(c: Candidate, use_heldout: bool, sigma: float) -> bool:
+    """No further effect can lower the mean squared error by MIN_GAIN: at most mse - sigma^2 is left."""
+    mse = c.heldout_mse if use_heldout else c.sse_fit / c.n_fit
+    return bool(mse - sigma**2 < MIN_GAIN * mse)
 
 
 def _significant(before: Candidate, after: Candidate, use_heldout: bool, sigma: float) -> bool:
