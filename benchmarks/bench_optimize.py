@@ -37,7 +37,7 @@ def grid_objective(table: pd.DataFrame) -> pd.Series:
     return value.where(ok)
 
 
-def problem(folder: Path, n: int, seed: int, refine: float, lattice: bool = False) -> Path:
+def problem(folder: Path, n: int, seed: int, refine: float, lattice: bool = False, initial: str = "random") -> Path:
     variables = {"k1": {"low": 250, "high": 750}, "k2": {"low": 250, "high": 750},
                  "k3": {"low": 250, "high": 1000}, "k4": {"low": 250, "high": 1100}}
     if lattice:      # the grid's own lattice: k1, k2 in steps of 250, k3, k4 in steps of 50 N/m
@@ -46,7 +46,8 @@ def problem(folder: Path, n: int, seed: int, refine: float, lattice: bool = Fals
     body = {"trial": str(REPO / "configs" / "healthy.yaml"),
             "variables": variables,
             "objective": {"terms": WEIGHTS}, "constraints": [{"metric": "reserve_ratio", "max": RESERVE_MAX}],
-            "n_trials": n, "seed": seed, "n_startup_trials": 20, "refine_fraction": refine}
+            "n_trials": n, "seed": seed, "n_startup_trials": 20, "refine_fraction": refine,
+            "initial_design": initial}
     path = folder / "bench_optimize.yaml"
     path.write_text(yaml.safe_dump(body, sort_keys=False))
     return path
@@ -63,6 +64,8 @@ def main() -> None:
                         help="share of the evaluations for the compass search after TPE (0: TPE only)")
     parser.add_argument("--lattice", action="store_true",
                         help="search the grid's own lattice (catalogue springs in 50 N/m steps) instead of the continuous box")
+    parser.add_argument("--initial", choices=["random", "corners"], default="random",
+                        help="corners: the box's 16 corners and its centre first, then TPE")
     args = parser.parse_args()
     if args.n > GRID_POINTS // 5:
         parser.error(f"--n {args.n}: more than 20 % of the grid's {GRID_POINTS} evaluations")
@@ -72,7 +75,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        summary = run_optimization(problem(Path(tmp), args.n, args.seed, args.refine, args.lattice), Path(tmp) / "out", workers=args.workers,
+        summary = run_optimization(problem(Path(tmp), args.n, args.seed, args.refine, args.lattice, args.initial), Path(tmp) / "out", workers=args.workers,
                                    executor=args.executor, progress=False)
         wall_s = time.perf_counter() - start
     rows = pd.DataFrame(summary.rows).sort_values("eval")
@@ -93,6 +96,9 @@ def main() -> None:
           f"optimiser beat the grid's best after {first} evaluations" if first else
           f"grid objective: min {objective.min():.5f}, median {objective.median():.5f}; the optimiser did not beat "
           "the grid's best")
+    reached = rows.index[running.values <= objective.min() + 1e-12]
+    if len(reached):
+        print(f"optimiser reached the grid's best objective (or better) after {int(rows.loc[reached[0], 'eval']) + 1} evaluations")
     better = int((objective < best["objective"]).sum())
     print(f"{better} of {int(objective.notna().sum())} grid points are better than the optimiser's best")
     print(f"optimiser wall time {wall_s:.1f} s ({summary.n_run} evaluations, {args.workers} workers)")

@@ -13,4 +13,6 @@ constraints:
   - {metric: reserve_ratio, max: 0.05}
 n_trials: 150
 seed: 0
+initial_design: corners      # the 16 corners and the centre first: the best designs sit on bounds
+refine_fraction: 0.5         # compass search around the best for the last half
 time_limit_s: 60

@@ -122,6 +122,9 @@ class OptimizeSpec(TrialBasedSpec):
     seed: int = Field(0, description="seed of the sampler", ge=0)
     sampler: Literal["tpe", "random"] = Field("tpe", description="tpe (Optuna TPE) or random")
     n_startup_trials: int = Field(10, description="random evaluations before TPE models the results", ge=1)
+    initial_design: Literal["random", "corners"] = Field(
+        "random", description="corners: evaluate the box's 2^d corners and its centre first (d <= 8), then the "
+                              "sampler (designs are often best on a bound)")
     refine_fraction: float = Field(0.0, description="share of n_trials spent on a compass search around the "
                                                     "best design after the sampler (0: none)", ge=0, lt=1)
     refine_step: float = Field(0.1, description="first compass step, as a fraction of each variable's range; "
@@ -420,6 +423,20 @@ def _previous_rows(out: Path, plan: OptimizePlan) -> list[dict]:
     return rows
 
 
+def _corners_and_centre(spec: OptimizeSpec) -> list[dict[str, float]]:
+    import itertools
+
+    if len(spec.variables) > 8:
+        return []
+    names = list(spec.variables)
+    corners = [dict(zip(names, c)) for c in itertools.product(*[(v.low, v.high) for v in spec.variables.values()])]
+    centre = {}
+    for n, v in spec.variables.items():
+        half = (v.high - v.low) / 2
+        centre[n] = v.low + (round(half / v.step) * v.step if v.step else half)
+    return corners + [centre]
+
+
 def best_row(rows: list[dict]) -> dict | None:
     return min(rows, key=lambda r: r["score"]) if rows else None
 
@@ -450,6 +467,9 @@ def run_optimization(config: Path | str, out_dir: Path | str, workers: int | Non
         by_id[str(row["case_id"])] = row
         study.add_trial(optuna.trial.create_trial(params={n: float(row[n]) for n in names},
                                                   distributions=distributions, value=float(row["score"])))
+    if spec.initial_design == "corners" and not rows:
+        for point in _corners_and_centre(spec):
+            study.enqueue_trial(point, skip_if_exists=False)
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         (out / METRICS_FILE).unlink(missing_ok=True)

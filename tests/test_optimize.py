@@ -111,3 +111,12 @@ def test_compass_search_moves_each_variable_and_halves_after_a_round_without_gai
                            {"k1": 95.0, "k2": 6.0}, {"k1": 95.0, "k2": 4.0}]    # snapped to the step
     compass.next(best)                     # no improvement in that round: steps halve
     assert compass.step == {"k1": 5.0, "k2": 0.5}
+
+
+def test_corners_initial_design_evaluates_every_corner_and_the_centre_first(tmp_path):
+    config = tiny(tmp_path, n_trials=6, initial_design="corners")
+    summary = run_optimization(config, tmp_path / "out", executor="serial", progress=False)
+    rows = pd.DataFrame(summary.rows).sort_values("eval")
+    first = {(r["joints.mcp.stiffness_scale"], r["misalignment_mm"]) for _, r in rows.head(5).iterrows()}
+    assert first == {(0.5, 0.0), (0.5, 10.0), (3.0, 0.0), (3.0, 10.0), (1.75, 5.0)}
+    assert len(rows) == 6 and summary.best["score"] == rows["score"].min()
