@@ -51,7 +51,7 @@ def impedance_healthy():
 def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_healthy):
     m = impedance_healthy
     assert m["status"] == "ok", m["reason"]
-    for joint in ("mcp", "pip", "dip"):          # measured: 2.7, 2.3, 1.1 deg
+    for joint in ("mcp", "pip", "dip"):          # measured: 1.7, 0.5, 0.4 deg
         assert m[f"rms_deg_{joint}"] <= 3.5, joint
     assert m["device_mean_tension_N"] > 1.5 + 1.0   # more than the 3 x 0.5 N floor: the device works
     # The same device with zero stiffness leaves the finger to its muscles: it cannot hold the extended
@@ -65,7 +65,7 @@ def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_
     "not in this model: halving FDSI's F0 halves its passive pull, which is the load the device fights "
     "near extension, and FDPI takes over FDSI's active share in flexion without saturating; the "
     "impedance device (which acts on tracking error only) then works less, not more: mean total "
-    "tension 4.96 -> 3.46 N, positive work 0.053 -> 0.035 J, |torque| 0.015 -> 0.006 N m, RMS error 2.7/2.3/1.1 -> 1.5/0.7/0.4 deg"))
+    "tension 2.95 -> 2.36 N, positive work 0.027 -> 0.024 J, |torque| 0.006 -> 0.005 N m, RMS error 1.7/0.5/0.4 -> 1.4/0.3/0.4 deg"))
 def test_weak_fdsi_raises_the_impedance_devices_effort(impedance_healthy):
     weak = _run(IMPEDANCE + ["muscles.FDSI.f0_scale=0.5"])
     assert weak["status"] == "ok", weak["reason"]
@@ -79,12 +79,12 @@ def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the
     for m in (low, high):
         assert m["status"] == "ok", m["reason"]
     # assistance: adapted stiffness, commanded torque and tension all lower at 85 %
-    # (measured: stiffness 0.38 -> 0.29 N m/rad, |torque| 0.084 -> 0.026 N m, tension 6.9 -> 2.8 N)
+    # (measured: stiffness 0.38 -> 0.25 N m/rad, |torque| 0.084 -> 0.012 N m, tension 6.9 -> 2.4 N)
     assert high["device_mean_stiffness_Nm_per_rad"] < low["device_mean_stiffness_Nm_per_rad"]
     assert high["device_mean_torque_Nm"] < 0.7 * low["device_mean_torque_Nm"]
     assert high["device_mean_tension_N"] < 0.6 * low["device_mean_tension_N"]
-    # the patient's effort rises accordingly (measured mean excitation 0.10 -> 0.22)
+    # the patient's effort rises accordingly (measured mean excitation 0.10 -> 0.23)
     assert high["patient_mean_excitation"] > 1.5 * low["patient_mean_excitation"]
     # and the better-recovered patient tracks better at MCP, the joint the device drives hardest
-    # (measured RMS 6.3 -> 1.2 deg; PIP 2.1 -> 3.2 and DIP 5.6 -> 2.5 deg)
+    # (measured RMS 6.2 -> 1.1 deg; PIP 2.1 -> 1.2 and DIP 5.6 -> 1.0 deg)
     assert high["rms_deg_mcp"] < low["rms_deg_mcp"]
