@@ -18,7 +18,7 @@ inverse-dynamics residual by linear least squares.
 
 from __future__ import annotations
 
-from abc import ABC
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import mujoco
@@ -100,9 +100,9 @@ class Effect(ABC):
         raise ValueError(self.kind)
 
     # --- how it acts ----------------------------------------------------------------------------
+    @abstractmethod
     def install(self, plan: Plan, location: str, p: dict[str, float]) -> None:
         """Add this effect at ``location`` with parameters ``p`` to ``plan`` (edits ``plan.model``)."""
-        raise NotImplementedError
 
     mjcf = True               # fully expressible as an MJCF edit
 
@@ -120,13 +120,13 @@ class Effect(ABC):
         return None
 
     # --- what the effect is, as a curve -----------------------------------------------------------
+    @abstractmethod
     def curve(self, p: dict[str, float], grid: np.ndarray) -> np.ndarray:
         """The effect's characteristic curve (torque-angle, torque-velocity, force-tension ...) on ``grid``."""
-        raise NotImplementedError
 
+    @abstractmethod
     def curve_axis(self, visited: dict[str, np.ndarray], location: str) -> np.ndarray:
         """The grid over the visited range on which :meth:`curve` is compared (from ``visited`` series)."""
-        raise NotImplementedError
 
     # --- helpers ----------------------------------------------------------------------------------
     def linear_names(self) -> list[str]:
@@ -359,7 +359,6 @@ class InterfaceCompliance(Effect):
     def regressors(self, ctx, location, shape):
         m = ctx.model
         out = np.zeros((1, len(ctx.qpos), m.nv))
-        j = m.joint(location).id
         out[0, :, _dof(m, location)] = -(ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)])
         return out
 

@@ -15,8 +15,8 @@ window widens when the angles' second differences show more than NOISY_DEG of se
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -109,7 +109,6 @@ class ScreenContext:
         """R with tau_eff = (scale - 1) R for a body's mass and inertia scaled by ``scale``."""
         key = ("mass", body)
         if key not in self._cache:
-            import copy
             heavy = copy.copy(self.model)
             b = heavy.body(body).id
             heavy.body_mass[b] *= 2.0
@@ -121,11 +120,9 @@ class ScreenContext:
         """Q_p: the generalised force of a muscle's passive force, per sample."""
         key = ("passive", muscle)
         if key not in self._cache:
-            import copy
             stronger = copy.copy(self.model)
             stronger.actuator_biasprm[stronger.actuator(muscle).id, 7] *= 2.0
-            self._cache[key] = self._forces(stronger)[0] - self.residual
-            self._cache[key] = -self._cache[key]     # F falls by the extra passive force: Q_p = F(1) - F(2)
+            self._cache[key] = self.residual - self._forces(stronger)[0]   # F falls by the extra passive force
         return self._cache[key]
 
 
