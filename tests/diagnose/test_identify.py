@@ -112,3 +112,25 @@ def test_measured_file_errors_exit_2_with_one_line(tmp_path):
     result = CliRunner().invoke(app, ["diagnose", "--measured", str(bad), "--out", str(tmp_path / "o")])
     assert result.exit_code == 2
     assert "bad.csv" in result.output and "force_TE" in result.output and "row 2" in result.output
+
+
+def test_synth_command_hides_effects_and_writes_the_noise_free_truth(model, tmp_path):
+    from typer.testing import CliRunner
+
+    from fingerexo_cli.cli import app
+    from fingerexo_cli.diagnose.measured import read_measured
+
+    runner = CliRunner()
+    args = ["synth", "--effect", "sensor_offset", "--location", "mcp", "--param", "offset_rad=0.05",
+            "--effect", "cable_slack", "--location", "TE", "--param", "cable_slack.slack_N=0.3",
+            "--seed", "7", "--duration-s", "2"]
+    assert runner.invoke(app, args + ["--out", str(tmp_path / "hidden.csv")]).exit_code == 0
+    assert runner.invoke(app, ["synth", "--seed", "7", "--duration-s", "2", "--out", str(tmp_path / "plain.csv")]).exit_code == 0
+    hidden = read_measured(tmp_path / "hidden.csv", model, EXO)
+    plain = read_measured(tmp_path / "plain.csv", model, EXO)
+    np.testing.assert_array_equal(hidden.tension_N["TE"], plain.tension_N["TE"])       # same inputs (seed)
+    late = hidden.time_s > 1.5
+    assert np.rad2deg(np.abs(hidden.angle_rad["dip"] - plain.angle_rad["dip"])[late].max()) > 0.5   # the slack shows
+    bad = runner.invoke(app, ["synth", "--effect", "sensor_offset", "--location", "mcp", "--param", "offset_rad=2",
+                              "--out", str(tmp_path / "x.csv")])
+    assert bad.exit_code == 2 and "offset_rad" in bad.output
