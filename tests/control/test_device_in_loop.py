@@ -62,8 +62,8 @@ def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "not in this model: halving FDSI's F0 halves its passive pull, which is the load the device fights "
-    "near extension, and FDPI takes over FDSI's active share in flexion without saturating; the "
+    "not for a patient who can compensate: halving FDSI's F0 halves its passive pull, which is the load "
+    "the device fights near extension, and the patient excites FDSI harder (mean 0.08 -> 0.18); the "
     "impedance device (which acts on tracking error only) then works less, not more: mean total "
     "tension 2.95 -> 2.36 N, positive work 0.027 -> 0.024 J, |torque| 0.006 -> 0.005 N m, RMS error 1.7/0.5/0.4 -> 1.4/0.3/0.4 deg"))
 def test_weak_fdsi_raises_the_impedance_devices_effort(impedance_healthy):
@@ -71,6 +71,23 @@ def test_weak_fdsi_raises_the_impedance_devices_effort(impedance_healthy):
     assert weak["status"] == "ok", weak["reason"]
     assert weak["device_mean_tension_N"] > impedance_healthy["device_mean_tension_N"]
     assert weak["device_work_J"] > impedance_healthy["device_work_J"]
+
+
+def test_weak_fdsi_raises_the_devices_effort_when_the_patient_cannot_compensate():
+    """The same claim for a patient who cannot make up for a weak FDSI by exciting it harder (FDSI
+    excitation capped at 0.15, as after a stroke; the healthy run uses 0.08 on average): halving FDSI's
+    F0 then leaves a flexion deficit that the impedance device must fill. Measured: positive work
+    0.025 -> 0.052 J, mean |torque| 0.007 -> 0.041 N m, mean tension 2.38 -> 2.92 N (PIP RMS 0.9 -> 10.6
+    deg: the device does not fully make up for it at K = 0.2 N m/rad)."""
+    capped = IMPEDANCE + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
+    strong = _run(capped)
+    weak = _run(capped + ["muscles.FDSI.f0_scale=0.5"])
+    for m in (strong, weak):
+        assert m["status"] == "ok", m["reason"]
+    assert weak["device_work_J"] > 1.5 * strong["device_work_J"]
+    assert weak["device_mean_torque_Nm"] > 2.0 * strong["device_mean_torque_Nm"]
+    assert weak["device_mean_tension_N"] > 1.1 * strong["device_mean_tension_N"]
+    assert weak["rms_deg_pip"] > strong["rms_deg_pip"]
 
 
 def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():
