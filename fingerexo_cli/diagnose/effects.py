@@ -121,7 +121,7 @@ class Effect(ABC):
 
     # --- what the effect is, as a curve -----------------------------------------------------------
     @abstractmethod
-    def curve(self, p: dict[str, float], grid: np.ndarray) -> np.ndarray:
+    def curve(self, p: dict[str, float], grid: np.ndarray, model: mujoco.MjModel, location: str) -> np.ndarray:
         """The effect's characteristic curve (torque-angle, torque-velocity, force-tension ...) on ``grid``."""
 
     @abstractmethod
@@ -147,6 +147,18 @@ def _qadr(model, joint: str) -> int:
 def _span(x: np.ndarray, n: int = 41) -> np.ndarray:
     lo, hi = np.percentile(x, [1, 99])
     return np.linspace(lo, hi, n)
+
+
+class ConstantEffect(Effect):
+    """An effect summed up by one parameter (an offset, or a scale whose excess over 1 is compared)."""
+    curve_param = ""
+    curve_minus = 0.0
+
+    def curve(self, p, grid, model, location):
+        return np.full_like(grid, p[self.curve_param] - self.curve_minus)
+
+    def curve_axis(self, visited, location):
+        return np.zeros(1)
 
 
 class NonlinearPassiveStiffness(Effect):
@@ -188,12 +200,9 @@ class NonlinearPassiveStiffness(Effect):
         out[1, :, _dof(m, location)] = -np.exp((q - hi) / w)
         return out
 
-    def curve(self, p, grid):
-        lo, hi = self._range_of(p)
+    def curve(self, p, grid, model, location):
+        lo, hi = model.jnt_range[model.joint(location).id]
         return p["k_ext_Nm"] * np.exp(-(grid - lo) / p["width_rad"]) - p["k_flex_Nm"] * np.exp((grid - hi) / p["width_rad"])
-
-    def _range_of(self, p):
-        return p.get("_lo", 0.0), p.get("_hi", np.pi / 2)
 
     def curve_axis(self, visited, location):
         return _span(visited[f"q_{location}"])
@@ -232,7 +241,7 @@ class JointDamping(Effect):
         out[0, :, _dof(m, location)] = -v * speed ** (shape["exponent"] - 1.0)
         return out
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return -p["c_Nms"] * grid * np.maximum(np.abs(grid), MIN_SPEED_RAD_S) ** (p["exponent"] - 1.0)
 
     def curve_axis(self, visited, location):
@@ -256,7 +265,7 @@ class CoulombFriction(Effect):
         out[0, :, _dof(m, location)] = -np.tanh(v / FRICTION_SMOOTHING_RAD_S)
         return out
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return -p["f_Nm"] * np.sign(grid)
 
     def curve_axis(self, visited, location):
@@ -282,7 +291,7 @@ class TendonFriction(Effect):
         force = -ctx.tension[:, i] * np.tanh(speed / TENDON_SMOOTHING_M_S)      # along the tendon
         return (force[:, None] * ctx.tendon_jac[:, i])[None]
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return p["mu"] * grid
 
     def curve_axis(self, visited, location):
@@ -313,7 +322,7 @@ class CableSlack(Effect):
     def regressors(self, ctx, location, shape):
         return np.zeros((0, len(ctx.qpos), ctx.model.nv))
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return np.maximum(grid - p["slack_N"], 0.0)
 
     def curve_axis(self, visited, location):
@@ -336,7 +345,7 @@ class ActuatorInertia(Effect):
         out[0, :, _dof(m, location)] = -ctx.qacc[:, _dof(m, location)]
         return out
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return -p["inertia_kgm2"] * grid
 
     def curve_axis(self, visited, location):
@@ -362,20 +371,21 @@ class InterfaceCompliance(Effect):
         out[0, :, _dof(m, location)] = -(ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)])
         return out
 
-    def curve(self, p, grid):
+    def curve(self, p, grid, model, location):
         return -p["k_Nm_per_rad"] * grid
 
     def curve_axis(self, visited, location):
         return _span(visited[f"q_{location}"])
 
 
-class JointOffset(Effect):
+class JointOffset(ConstantEffect):
     """A shifted resting angle of a joint's passive spring (MJCF ``springref``), delta in rad: a
     misplaced anatomical zero or a misaligned joint centre."""
     name = "joint_offset"
     kind = "joint"
     description = "shift of the joint's passive resting angle (springref)"
     params = (Param("delta_rad", "rad", -0.5, 0.5, 0.05),)
+    curve_param = "delta_rad"
 
     def install(self, plan, location, p):
         m = plan.model
@@ -387,19 +397,15 @@ class JointOffset(Effect):
         out[0, :, _dof(m, location)] = m.jnt_stiffness[m.joint(location).id]
         return out
 
-    def curve(self, p, grid):
-        return np.full_like(grid, p["delta_rad"])
 
-    def curve_axis(self, visited, location):
-        return np.zeros(1)
-
-
-class SegmentMass(Effect):
+class SegmentMass(ConstantEffect):
     """Mass (and inertia, about the fixed centre of mass) of a body scaled by s."""
     name = "segment_mass"
     kind = "body"
     description = "mass and inertia scale of a body"
     params = (Param("scale", "-", 0.2, 10.0, 1.5),)
+    curve_param = "scale"
+    curve_minus = 1.0
 
     def install(self, plan, location, p):
         m = plan.model
@@ -413,19 +419,14 @@ class SegmentMass(Effect):
     def offset(self, ctx, location, shape):
         return -ctx.mass_regressor(location)
 
-    def curve(self, p, grid):
-        return np.full_like(grid, p["scale"] - 1.0)
 
-    def curve_axis(self, visited, location):
-        return np.zeros(1)
-
-
-class SensorOffset(Effect):
+class SensorOffset(ConstantEffect):
     """A constant offset of an angle sensor (encoder zero), rad; the physics is unchanged."""
     name = "sensor_offset"
     kind = "channel"
     description = "angle sensor zero offset"
     params = (Param("offset_rad", "rad", -0.3, 0.3, 0.03),)
+    curve_param = "offset_rad"
 
     def install(self, plan, location, p):
         plan.sensor_offset_rad[location] = plan.sensor_offset_rad.get(location, 0.0) + p["offset_rad"]
@@ -433,19 +434,15 @@ class SensorOffset(Effect):
     def regressors(self, ctx, location, shape):
         return ctx.angle_sensitivity(location)[None]    # measured q = true q + offset: r ~ dF/dq offset
 
-    def curve(self, p, grid):
-        return np.full_like(grid, p["offset_rad"])
 
-    def curve_axis(self, visited, location):
-        return np.zeros(1)
-
-
-class PassiveMuscleScale(Effect):
+class PassiveMuscleScale(ConstantEffect):
     """Passive (parallel elastic) force of a muscle scaled by s (MuJoCo muscle ``fpmax`` x s)."""
     name = "passive_muscle_scale"
     kind = "muscle"
     description = "scale of a muscle's passive force"
     params = (Param("scale", "-", 0.0, 10.0, 2.0),)
+    curve_param = "scale"
+    curve_minus = 1.0
 
     def install(self, plan, location, p):
         m = plan.model
@@ -458,11 +455,6 @@ class PassiveMuscleScale(Effect):
     def offset(self, ctx, location, shape):
         return -ctx.muscle_passive(location)
 
-    def curve(self, p, grid):
-        return np.full_like(grid, p["scale"] - 1.0)
-
-    def curve_axis(self, visited, location):
-        return np.zeros(1)
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
@@ -505,10 +497,7 @@ def curve_of(inst: EffectInstance, model: mujoco.MjModel, visited: dict[str, np.
     """The instance's characteristic curve over the visited range (see :meth:`Effect.curve`)."""
     effect = inst.effect
     p = effect.defaults() | inst.parameters
-    if isinstance(effect, NonlinearPassiveStiffness):
-        lo, hi = model.jnt_range[model.joint(inst.location).id]
-        p = p | {"_lo": float(lo), "_hi": float(hi)}
-    return effect.curve(p, effect.curve_axis(visited, inst.location))
+    return effect.curve(p, effect.curve_axis(visited, inst.location), model, inst.location)
 
 
 def parse_effects(names: list[str], locations: list[str], params: list[str], model: mujoco.MjModel,
