@@ -51,6 +51,7 @@ def main() -> None:
     args = parser.parse_args()
     spec = load_trial(CONFIG)
     built = build_model(spec)
+    spec = built.trial
     reference = reference_from_spec(spec.trajectory)
     variants = {k: v for k, v in VARIANTS.items() if v or not args.no_compare}
     runs: dict[str, list[dict]] = {name: [] for name in variants}

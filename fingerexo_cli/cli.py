@@ -294,6 +294,36 @@ def sweep(config: Path = typer.Argument(..., help="study YAML (trial, sweep, pat
 
 @app.command()
 @clean_errors
+def reproduce(out: Path = typer.Option(REPO_ROOT / "results" / "reproduce", "--out", help="output folder"),
+              full: bool = typer.Option(False, "--full", help="the paper's whole 2592-case grid instead of the slice"),
+              model: Optional[Path] = typer.Option(None, "--model",
+                                                   help="run everything on this model (e.g. models/finger_exo_rocking.xml)"),
+              workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel cases (default: CPU count)"),
+              study: Optional[Path] = typer.Option(None, "--study", help="another stiffness study YAML (k1-k4 sweep)")):
+    """Rerun the paper's case study (healthy trial, six experiments, stiffness slice or --full grid) and score
+    it finding by finding: scorecard.csv and scorecard.json (holds / departs / calibrated)."""
+    from fingerexo_cli.reproduce import reproduce as run_reproduce
+
+    try:
+        result = run_reproduce(out, full=full, model=model, workers=workers, study=study,
+                               log=lambda message: err_console.print(message, markup=False, highlight=False))
+    except KeyboardInterrupt:
+        err_console.print(f"interrupted; partial results in {out}", markup=False, highlight=False)
+        raise typer.Exit(code=130)
+    table = Table(title=f"paper findings on {Path(result.model).name} ({result.study}, {result.wall_s:.0f} s)")
+    for column in ("section", "finding", "paper", "ours", "verdict"):
+        table.add_column(column, overflow="fold")
+    styles = {"holds": "green", "calibrated": "cyan", "departs": "red", "not met": "red"}
+    for f in result.findings:
+        table.add_row(f.section, f.finding, f.paper, f.ours, f"[{styles.get(f.verdict, 'white')}]{f.verdict}[/]")
+    console.print(table)
+    counts = ", ".join(f"{n} {verdict}" for verdict, n in result.counts.items())
+    console.print(f"{len(result.findings)} findings: {counts}; {result.wall_s:.0f} s -> {out}", markup=False,
+                  highlight=False)
+
+
+@app.command()
+@clean_errors
 def validate(file: Path = typer.Argument(..., help="study or trial YAML")):
     """Check a study or trial YAML without running it: 'ok: N cases', or one line naming file and field."""
     from fingerexo_cli.spec.load import load_trial, read_yaml
@@ -376,6 +406,45 @@ def optimize(config: Path = typer.Argument(..., help="optimisation YAML (trial, 
         raise typer.Exit(code=130)
     console.print(f"{summary.n_run} evaluations in {summary.wall_s:.1f} s ({summary.n_previous} from before) -> {out}",
                   markup=False, highlight=False, soft_wrap=True)
+
+
+@app.command()
+@clean_errors
+def calibrate(config: Path = typer.Argument(..., help="calibration YAML: an optimisation over design.* fields "
+                                                      "with target metrics (configs/calibrate_paper.yaml)"),
+              out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+              workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel evaluations"),
+              resume: bool = typer.Option(False, "--resume", help="continue the run in the output folder"),
+              n_trials: Optional[int] = typer.Option(None, "--n-trials", min=1, help="override the YAML's n_trials"),
+              apply: bool = typer.Option(False, "--apply", help="record the best feasible design as the model's "
+                                                                "[CAL] values and regenerate models/")):
+    """Fit the unpublished design values to target metrics with the design optimiser; --apply records them
+    (fingerexo_cli/model/calibration_paper.json) and rebuilds the model files."""
+    from fingerexo_cli.model.calibration import model_topology, record
+    from fingerexo_cli.model.generate import write_models
+    from fingerexo_cli.optimize import best_table, load_optimization, run_optimization
+    from fingerexo_cli.spec.load import resolve_paths
+
+    out = out or REPO_ROOT / "results" / config.stem
+    plan = load_optimization(config, n_trials)
+    topology = model_topology(resolve_paths(plan.base_trial, plan.path.parent)["model"])
+    summary = run_optimization(config, out, workers=workers, resume=resume, n_trials=n_trials, progress=True,
+                               log=lambda message: console.print(message, markup=False, highlight=False))
+    console.print(best_table(summary, config))
+    console.print(f"{len(summary.rows)} evaluations in {summary.wall_s:.1f} s -> {out} (topology {topology})",
+                  markup=False, highlight=False)
+    if summary.interrupted:
+        raise typer.Exit(code=130)
+    if apply:
+        try:
+            config_name = str(config.resolve().relative_to(REPO_ROOT))
+        except ValueError:
+            config_name = str(config)
+        entry = record(out, topology, config_name)
+        console.print(f"recorded [CAL] values of '{topology}' (objective {entry['objective']:.4g})", markup=False,
+                      highlight=False)
+        for path in write_models(REPO_ROOT / "models"):
+            console.print(f"wrote {path}", markup=False, highlight=False)
 
 
 @app.command()

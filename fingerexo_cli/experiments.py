@@ -84,8 +84,9 @@ def load_experiment(path: Path) -> ExperimentSpec:
     return spec
 
 
-def _variant_trials(path: Path, spec: ExperimentSpec) -> dict[str, tuple[dict, tuple[str, ...]]]:
-    base = read_trial_dict((path.parent / spec.trial).resolve())
+def _variant_trials(path: Path, spec: ExperimentSpec, overrides: list[str] | None = None
+                    ) -> dict[str, tuple[dict, tuple[str, ...]]]:
+    base = read_trial_dict((path.parent / spec.trial).resolve(), overrides)
     trials = {"healthy": (base, ())}
     for name, variant in spec.variants.items():
         edited = apply_pathologies(base, variant.pathology, source=f"{path}: variants.{name}")
@@ -154,10 +155,13 @@ def check_hypothesis(key: str, comparison: dict[str, dict[str, Any]], extra: dic
     raise SpecError(f"unknown hypothesis {key!r}")
 
 
-def run_experiment(name_or_path: str | Path, out: Path | None = None) -> ExperimentResult:
+def run_experiment(name_or_path: str | Path, out: Path | None = None,
+                   overrides: list[str] | None = None) -> ExperimentResult:
+    """Run the healthy baseline and every variant; ``overrides`` (KEY=VALUE) edit the baseline trial first
+    (e.g. ``model=...`` to run the experiment on another model)."""
     path = Path(name_or_path) if str(name_or_path).endswith(".yaml") else experiment_path(str(name_or_path))
     spec = load_experiment(path)
-    trials = _variant_trials(path, spec)
+    trials = _variant_trials(path, spec, overrides)
     validated = {name: trial_from_dict(t, f"{path}: variants.{name}", path.parent) for name, (t, _) in trials.items()}
     results = {name: run_trial(trial, source=str(path)) for name, trial in validated.items()}
     rows = [{"variant": name, **r.metrics} for name, r in results.items()]

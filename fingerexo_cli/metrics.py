@@ -6,6 +6,8 @@
 * Eq. 9 ``rms_deg_<joint>``: RMS tracking error per tracked joint;
 * inputs to Eqs. 7-8: ``mean_force_N_<act>`` (tension >= 0), ``mean_active_force_N_<act>``,
   ``mean_excitation_<act>``, ``mean_activation_<act>``;
+* group averages (Eq. 7/8 over the four muscles, and over the three exotendons): ``mean_muscle_force_N``,
+  ``mean_exotendon_force_N``, ``mean_{muscle,exotendon}_{active_force_N,excitation,activation}``;
 * ``reserve_ratio``: peak reserve torque / peak net actuator torque over the reserved joints;
 * device sizing per exotendon: peak tension, excursion, peak speed, peak power, positive work;
 * ``peak_spring_force_N_<k>``: peak |spring force| of k1-k4;
@@ -58,6 +60,19 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
         out[f"mean_excitation_{name}"] = float(np.mean(traj.ctrl[:, i])) if traj.n else float("nan")
         out[f"mean_activation_{name}"] = float(np.mean(traj.activation[:, i])) if traj.n else float("nan")
         out[f"bound_active_frac_{name}"] = float(np.mean(traj.bound_active[:, i])) if traj.n else float("nan")
+
+    # Eqs. 7-8 averages over groups: the finger's muscles and the device's exotendons (paper §4.3).
+    exotendons = set(int(i) for i in built.exotendon_ids)
+    groups = {"muscle": [i for i in built.muscle_ids if int(i) not in exotendons],
+              "exotendon": [i for i in built.muscle_ids if int(i) in exotendons]}
+    for group, ids in groups.items():
+        if not ids:
+            continue
+        names_in = [names[i] for i in ids]
+        out[f"mean_{group}_force_N"] = float(np.mean([out[f"mean_force_N_{n}"] for n in names_in]))
+        out[f"mean_{group}_active_force_N"] = float(np.mean([out[f"mean_active_force_N_{n}"] for n in names_in]))
+        out[f"mean_{group}_excitation"] = float(np.mean([out[f"mean_excitation_{n}"] for n in names_in]))
+        out[f"mean_{group}_activation"] = float(np.mean([out[f"mean_activation_{n}"] for n in names_in]))
 
     gear = m.actuator_gear[built.reserve_ids, 0]
     reserve_torque = traj.actuator_force[:, built.reserve_ids] * gear

@@ -77,11 +77,41 @@ class Variable(Strict):
         return self
 
 
-class Objective(Strict):
-    """Weighted sum of metric columns (``finger_angle_error_deg``, ``joint_reaction_N``, ``mean_force_N_TE``...)."""
+class Target(Strict):
+    """A metric's target value: the term weight * ((metric - value) / value)^2 (squared relative error)."""
 
-    terms: dict[str, float] = Field(min_length=1, description="metric column -> weight")
+    value: float = Field(description="target value (the metric's unit), not 0")
+    weight: float = Field(1.0, description="weight of the squared relative error", ge=0)
+
+    @model_validator(mode="after")
+    def _nonzero(self):
+        if self.value == 0 or not math.isfinite(self.value):
+            raise ValueError(f"value must be finite and not 0, got {self.value}")
+        return self
+
+
+class Objective(Strict):
+    """Weighted sum of metric columns (``finger_angle_error_deg``, ``joint_reaction_N``, ``mean_force_N_TE``...)
+    plus weighted squared relative errors to target values (calibration)."""
+
+    terms: dict[str, float] = Field(default_factory=dict, description="metric column -> weight")
+    targets: dict[str, Target] = Field(default_factory=dict,
+                                       description="metric column -> {value, weight}: weight ((m - value)/value)^2")
     direction: Literal["minimize", "maximize"] = Field("minimize", description="minimize or maximize the sum")
+
+    @model_validator(mode="after")
+    def _some_term(self):
+        if not self.terms and not self.targets:
+            raise ValueError("an objective needs terms or targets")
+        if self.targets and self.direction != "minimize":
+            raise ValueError("targets are squared errors: direction must be minimize")
+        return self
+
+    def value(self, metrics: dict) -> float:
+        total = sum(w * _number(metrics.get(m)) for m, w in self.terms.items())
+        for m, t in self.targets.items():
+            total += t.weight * ((_number(metrics.get(m)) - t.value) / t.value) ** 2
+        return total
 
 
 class Constraint(Strict):
@@ -311,6 +341,7 @@ def load_optimization(path: Path | str, n_trials: int | None = None) -> Optimize
     base = load_base(spec, path)
     check_corners(base, {k: (v.low, v.high) for k, v in spec.variables.items()}, path, "variables")
     used = [(f"objective.terms.{m}", m) for m in spec.objective.terms]
+    used += [(f"objective.targets.{m}", m) for m in spec.objective.targets]
     used += [(f"constraints.{k}.metric", c.metric) for k, c in enumerate(spec.constraints)]
     check_metrics(used, metric_names(base, path), path)
     return OptimizePlan(path=path, spec=spec, base_trial=base)
@@ -325,7 +356,7 @@ def _number(value) -> float:
 
 def evaluate_row(spec: OptimizeSpec, metrics: dict) -> dict:
     """objective, feasible, violation and score of one finished case's metrics."""
-    objective = sum(w * _number(metrics.get(m)) for m, w in spec.objective.terms.items())
+    objective = spec.objective.value(metrics)
     violation = 0.0
     for c in spec.constraints:
         value = _number(metrics.get(c.metric))
@@ -587,6 +618,8 @@ def best_table(summary: OptimizeSummary, spec_path: Path | str):
     table.add_row("objective", fmt(best["objective"]))
     for metric, weight in plan_spec.objective.terms.items():
         table.add_row(f"  {weight:g} x {metric}", fmt(best.get(metric)))
+    for metric, target in plan_spec.objective.targets.items():
+        table.add_row(f"  {metric} (target {target.value:g})", fmt(best.get(metric)))
     for c in plan_spec.constraints:
         limits = " and ".join(s for s in (f">= {c.min:g}" if c.min is not None else "",
                                           f"<= {c.max:g}" if c.max is not None else "") if s)

@@ -34,6 +34,7 @@ def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
 
 def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -> TrialResult:
     built = build_model(spec, source=source)
+    spec = built.trial
     reference = reference_from_spec(spec.trajectory)
     device = make_device(spec)
     traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds, device=device)

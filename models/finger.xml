@@ -131,9 +131,9 @@
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.3446249 0.3854828" range="0.8384242 1.330435" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m [MoBL] -->
-    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3523238 0.3965326" range="0.6836519 1.278321" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m [MoBL] -->
-    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m [MoBL] -->
-    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m [MoBL] -->
+    <muscle name="FDSI" tendon="FDSI_path" force="60.9045" lengthrange="0.3446249 0.3854828" range="0.8384242 1.330435" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 61.24 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0 ([HZ] - [MoBL])) -->
+    <muscle name="FDPI" tendon="FDPI_path" force="67.7611" lengthrange="0.3523238 0.3965326" range="0.6836519 1.278321" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 68.27 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.3015 m ([MoBL] + 0 ([HZ] - [MoBL])) -->
+    <muscle name="EDCI" tendon="EDCI_path" force="18.235" lengthrange="0.4046474 0.4370576" range="0.5671682 1.030808" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 18.26 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.365 m ([MoBL] + 0 ([HZ] - [MoBL])) -->
+    <muscle name="EIP" tendon="EIP_path" force="21.5811" lengthrange="0.2472722 0.279001" range="0.6362911 1.177947" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 21.7 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.21 m ([MoBL] + 0 ([HZ] - [MoBL])) -->
   </actuator>
 </mujoco>

@@ -20,7 +20,8 @@ def test_run_writes_parquet_h5_and_manifest(tmp_path):
     assert result.exit_code == 0, result.output
     table = pd.read_parquet(out / "metrics.parquet")
     assert len(table) == 1 and table["status"][0] == "ok"
-    for column in ("finger_angle_error_deg", "exo_angle_metric_deg", "joint_reaction_N", "rms_deg_mcp",
+    for column in ("finger_angle_error_deg", "mean_muscle_force_N", "mean_exotendon_force_N", "joint_reaction_N",
+                   "rms_deg_mcp",
                    "mean_force_N_TFD", "mean_active_force_N_FDSI", "mean_excitation_TE", "reserve_ratio",
                    "peak_tension_N_TE", "excursion_mm_TFD", "peak_power_W_TFP", "work_J_TE",
                    "peak_spring_force_N_k4", "status", "reason", "sim_s", "wall_s", "build_s"):

@@ -13,7 +13,9 @@ z dorsal. Lengths in metres, masses in kg, angles in degrees where the name says
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -72,7 +74,8 @@ FLEXOR_MOMENT_ARM_MM = {"mcp": 9.6, "pip": 5.9, "dip": 4.7}
 JOINT_INERTIA_KGM2 = {"mcp": 5.6e-5, "pip": 6.4e-6, "dip": 5.7e-7}
 
 
-def passive_joint_table() -> dict[str, dict[str, float]]:
+def passive_joint_table(pip_dip_stiffness_scale: float = 1.0,
+                        damping_ratio: float = DAMPING_RATIO) -> dict[str, dict[str, float]]:
     """Linear passive stiffness K (N m/rad), damping B (N m s/rad) and spring reference (deg).
 
     K_MCP is measured [PMC7775510]; K_PIP, K_DIP = K_MCP (r_j / r_MCP)^2 with r the mean flexor moment
@@ -82,8 +85,8 @@ def passive_joint_table() -> dict[str, dict[str, float]]:
     table = {}
     for joint in ("mcp", "pip", "dip"):
         ratio = FLEXOR_MOMENT_ARM_MM[joint] / FLEXOR_MOMENT_ARM_MM["mcp"]
-        stiffness = MCP_STIFFNESS_NM_PER_RAD * ratio**2
-        damping = 2.0 * DAMPING_RATIO * np.sqrt(stiffness * JOINT_INERTIA_KGM2[joint])
+        stiffness = MCP_STIFFNESS_NM_PER_RAD * ratio**2 * (pip_dip_stiffness_scale if joint != "mcp" else 1.0)
+        damping = 2.0 * damping_ratio * np.sqrt(stiffness * JOINT_INERTIA_KGM2[joint])
         springref = MCP_SPRINGREF_DEG if joint == "mcp" else PIP_DIP_SPRINGREF_DEG
         table[joint] = {"stiffness": stiffness, "damping": damping, "springref_deg": springref}
     return table
@@ -109,6 +112,22 @@ MUSCLES: tuple[MuscleSpec, ...] = (
     MuscleSpec("EIP", 21.70, 47.3, 0.0589, 0.1860, 0.2100, 6.0, (0.24581, 0.29105)),
 )
 FLEXORS = ("FDSI", "FDPI")
+# Musculotendon length change with wrist flexion (+) / extension (-), mm, fingers straight: MyoHand's
+# `flexion` joint (its range, +-45 deg) [MH], sampled here [CALC]. Wrist extension stretches the flexors.
+WRIST_ANGLES_DEG = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0)
+WRIST_LENGTH_CHANGE_MM = {
+    "FDSI": (8.75, 6.18, 3.29, 0.0, -4.31, -9.78, -16.26),     # [MH] FDS2
+    "FDPI": (6.81, 4.78, 2.56, 0.0, -3.63, -8.38, -14.11),     # [MH] FDP2
+    "EDCI": (-16.36, -10.52, -4.93, 0.0, 4.17, 7.65, 10.42),   # [MH] EDC2
+    "EIP": (-11.72, -7.44, -3.53, 0.0, 3.16, 5.97, 8.48),      # [MH] EIP
+}
+
+
+def wrist_length_change_m(muscle: str, wrist_flexion_deg: float) -> float:
+    """Musculotendon length change of ``muscle`` at a wrist angle (linear between the [MH] samples)."""
+    return 1e-3 * float(np.interp(wrist_flexion_deg, WRIST_ANGLES_DEG, WRIST_LENGTH_CHANGE_MM[muscle]))
+
+
 EXTENSORS = ("EDCI", "EIP")
 
 # MuJoCo muscle-curve parameters (facts §6 guidance; each value's origin in the comment)
@@ -140,32 +159,125 @@ def fit_fpmax() -> float:
     return float(basis @ points[:, 1] / (basis @ basis))
 
 
-# --- Exoskeleton [ASSUMED] (paper §3.1 gives no numbers; masses are CAD-style estimates) ---------------
-MISALIGNMENT_MM = 5.0          # [ASSUMED] dorsal offset of each exo hinge from the anatomical axis
-SPRING_POST_M = 0.006          # [ASSUMED] k1-k3: hinge pin to the sprung socket on the distal link
-K4_AXIAL_M = 0.015             # [ASSUMED] k4 runs 15 mm along the proximal link, farther from MCP
-K4_LATERAL_M = 0.005           # [ASSUMED] k4 sits 5 mm lateral of k3 on the same (offset) hinge line
+# --- Exoskeleton and the finger's unpublished values ------------------------------------------------
+# The paper (§3.1) gives the springs' stiffness (§4.2.4) but no geometry, masses, actuator sizes or PIP/DIP
+# passive values. Each is a field of :class:`Design` with its prior ([ASSUMED], the value before any
+# calibration) and physical bounds (``DESIGN_BOUNDS``). ``fingerexo optimize configs/calibrate_paper.yaml``
+# fits the fields it lists to the paper's healthy-trial numbers only (§4.3: mean muscle force 8.28 N, mean
+# exotendon force 19.04 N, mean muscle excitation 0.05); its result is ``calibration_paper.json`` beside
+# this module ([CAL]), which the generator applies on top of the priors.
+TOPOLOGIES = ("strapped", "rocking")
 HEALTHY_SPRINGS_N_PER_M = {"k1": 275.0, "k2": 325.0, "k3": 550.0, "k4": 650.0}  # paper §4.2.4
 EXO_LINK_MASS_KG = {"proxph": 0.004, "midph": 0.003, "distph": 0.002}   # [ASSUMED] printed links
 CUFF_MASS_KG = {"proxph": 0.003, "midph": 0.002, "distph": 0.002}       # [ASSUMED] straps + guides
-EXO_STRAP_DAMPING = 1.0e-4     # [ASSUMED] N m s/rad, soft tissue under the strap
-EXOTENDON_F0_N = 60.0          # [ASSUMED] linear-actuator capacity (paper: forces of ~20 N needed)
 # Exotendon routing [ASSUMED, sized]: each exotendon runs over a pulley (cylinder) centred on every
 # finger joint it crosses, so its moment arm is the pulley radius (a bowstringing flexor cable, whose
 # moment arm grows with flexion, makes the relaxed finger mechanically unstable). Holding the relaxed
 # finger straight takes mostly MCP extension (stretched flexors, MCP spring reference at 33 deg), so:
 # TFP flexes MCP alone, TFD flexes PIP/DIP with a small MCP pulley, TE extends all three with pulleys
-# that shrink distally. Radii in m, +1 flexion side (palmar), -1 extension side (dorsal).
+# that shrink distally. Radii in m (times ``Design.pulley_scale``), the side: +1 flexion (palmar),
+# -1 extension (dorsal).
 EXOTENDON_PULLEYS_M = {
     "TFD": {"proxph": 0.005, "midph": 0.011, "distph": 0.011},
     "TFP": {"proxph": 0.011},
     "TE": {"proxph": 0.012, "midph": 0.006, "distph": 0.004},
 }
 EXOTENDON_SIDE = {"TFD": 1.0, "TFP": 1.0, "TE": -1.0}
-EXOTENDON_GUIDES_ON = "cuffs"      # [ASSUMED] guides on the cuffs; "links" puts them on the rocking exo links (the
-                                   # healthy CMC then loses DIP at ~1.2 s: see the issue note)
 EXOTENDON_GUIDE_HEIGHT_M = 0.002   # [ASSUMED] guides beside the phalanx, 2 mm off the bone axis
 EXOTENDON_GUIDE_CLEARANCE_M = 0.005  # [ASSUMED] guide distance from a pulley's rim along the phalanx
-EXOTENDON_OPERATING_RANGE = (0.75, 1.25)  # [ASSUMED] normalised length over the finger's ROM
+EXOTENDON_OPERATING_WIDTH = 0.5    # [ASSUMED] span of normalised length over the finger's ROM
 EXOTENDON_TAU_S = 0.010        # [ASSUMED] actuator force rise/fall time constant
 EXOTENDON_VMAX = 100.0         # [ASSUMED] flat force-velocity (paper §3.1: not needed at rehab speeds)
+
+
+@dataclass(frozen=True)
+class Design:
+    """Values the paper does not publish, with their priors ([ASSUMED]).
+
+    topology: ``strapped`` -- the exo links are fixed to the straps on the phalanges (the paper's
+      "rigidly attached", §3.1), the springs span the exoskeleton's misaligned hinges so finger flexion
+      stretches them and their forces reach the phalanges through the links, and the exotendons run in
+      guides on the links; ``rocking`` -- each exo link rocks on a free strap hinge at mid-phalanx (its
+      angle is a degree of freedom, tracked at 0 with w_exo, Eq. 3) and the exotendons run in guides on
+      cuffs strapped to the phalanges.
+    misalignment_mm: dorsal offset of each exo hinge from the anatomical joint axis.
+    spring_post_mm: k1-k3 run from the offset hinge point to a socket this far dorsal on the distal link.
+    k4_axial_mm: k4's socket lies this far along the proximal link (farther from MCP than k3's).
+    exotendon_f0_N: the linear actuators' force at normalised length 1 (MuJoCo muscle ``force``).
+    exotendon_fpmax: passive force of the exotendon musculotendon units at their longest (fraction of F0;
+      MuJoCo's passive curve); 0 makes them pure actuators. The paper models the exotendons "as muscles"
+      (§3.1), whose stretched fibres pull passively: an antagonistic cable pretension.
+    exotendon_range_centre: the middle of the exotendons' normalised length over the finger's ROM (the
+      paper chose "optimal fiber lengths" so they produce a wide range of forces, §3.1).
+    pulley_scale: every exotendon pulley radius times this.
+    pip_dip_stiffness_scale: K_PIP, K_DIP times this (the prior scales K_MCP by moment arm squared).
+    damping_ratio: zeta of every finger joint, B = 2 zeta sqrt(K I).
+    muscle_f0_scale: the four muscles' F0 times this, from Holzbaur 2005's forces (1: PCSA x 45 N/cm^2, the
+      paper's model) up to MoBL-ARMS's (Saul et al. 2015, 2.4-2.9x): the two sources disagree (facts §7.4).
+    tendon_slack_blend: tendon slack lengths between MoBL-ARMS's (0, whose paths the forearm sites match) and
+      Holzbaur 2005's (1, the paper's model; shorter for FDPI, EDCI, EIP), l_s = l_MoBL + blend (l_HZ - l_MoBL).
+    wrist_flexion_deg: the wrist posture the isolated finger is held in (the paper does not give it):
+      stretches or slackens the extrinsic muscles by the [MH] length changes (``WRIST_LENGTH_CHANGE_MM``).
+    strap_damping: N m s/rad, damping of the rocking strap hinge (``rocking`` only).
+    """
+
+    topology: str = "strapped"
+    misalignment_mm: float = 5.0
+    spring_post_mm: float = 6.0
+    k4_axial_mm: float = 15.0
+    k4_lateral_mm: float = 5.0
+    exotendon_f0_N: float = 60.0
+    exotendon_fpmax: float = 0.0
+    exotendon_range_centre: float = 1.0
+    pulley_scale: float = 1.0
+    pip_dip_stiffness_scale: float = 1.0
+    damping_ratio: float = DAMPING_RATIO
+    strap_damping: float = 1.0e-4
+    muscle_f0_scale: float = 1.0
+    wrist_flexion_deg: float = 0.0
+    tendon_slack_blend: float = 0.0
+
+    def __post_init__(self):
+        if self.topology not in TOPOLOGIES:
+            raise ValueError(f"topology {self.topology!r} is not one of {', '.join(TOPOLOGIES)}")
+
+    def with_values(self, **values) -> "Design":
+        return replace(self, **values)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+# Physical bounds of each calibratable field (a calibration may not leave them) and why.
+DESIGN_BOUNDS: dict[str, tuple[float, float, str]] = {
+    "misalignment_mm": (0.0, 10.0, "a hinge on the finger's dorsum, within a phalanx's half-thickness + strap"),
+    "spring_post_mm": (3.0, 15.0, "a post that fits between the link and the strap"),
+    "k4_axial_mm": (8.0, 30.0, "within the proximal link's length (43 mm)"),
+    "k4_lateral_mm": (2.0, 10.0, "beside k3 on the base, within the finger's width"),
+    "exotendon_f0_N": (10.0, 200.0, "small linear actuators / series-elastic cable drives"),
+    "exotendon_fpmax": (0.0, 1.3, "0: no pretension; 1.3: MuJoCo's muscle default"),
+    "exotendon_range_centre": (0.8, 1.3, "the range stays on MuJoCo's active curve (lmin 0.4 .. lmax 1.62)"),
+    "pulley_scale": (0.5, 1.5, "radii of 2-18 mm: guides that fit on a finger"),
+    "pip_dip_stiffness_scale": (0.5, 4.0, "K_PIP up to ~1.5 K_MCP: no PIP/DIP data (facts §7.1)"),
+    "damping_ratio": (0.3, 1.0, "facts §2 estimate zeta = 0.3-1"),
+    "strap_damping": (1.0e-5, 1.0e-2, "soft tissue under a strap"),
+    "muscle_f0_scale": (1.0, 2.65, "Holzbaur 2005 forces up to MoBL-ARMS (Saul 2015) forces"),
+    "wrist_flexion_deg": (-45.0, 45.0, "MyoHand's wrist flexion range"),
+    "tendon_slack_blend": (0.0, 1.0, "between the two published slack-length sets (MoBL-ARMS, Holzbaur 2005)"),
+}
+DEFAULT_TOPOLOGY = "strapped"
+CALIBRATION_FILE = Path(__file__).with_name("calibration_paper.json")
+
+
+def calibrated_values(topology: str) -> dict[str, float]:
+    """[CAL] values of ``topology`` from ``calibration_paper.json`` (empty where none is recorded)."""
+    if not CALIBRATION_FILE.is_file():
+        return {}
+    table = json.loads(CALIBRATION_FILE.read_text())
+    return dict(table.get("topologies", {}).get(topology, {}).get("values", {}))
+
+
+def design_for(topology: str = DEFAULT_TOPOLOGY, calibrated: bool = True) -> Design:
+    """The priors with the [CAL] values of ``topology`` applied (``calibrated=False``: priors only)."""
+    design = Design(topology=topology)
+    return design.with_values(**calibrated_values(topology)) if calibrated else design

@@ -16,6 +16,8 @@ Edits (each a small function of the spec):
 
 from __future__ import annotations
 
+import functools
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +44,7 @@ class BuiltModel:
     reserve_joint: list[str]
     spring_tendon_ids: dict[str, int] = field(default_factory=dict)
     misalignment_mm: float | None = None
+    trial: TrialSpec | None = None
 
     def joint_dof(self, name: str) -> int:
         return int(self.model.jnt_dofadr[self.model.joint(name).id])
@@ -107,8 +110,63 @@ def _scale_optimal_length(actuator, scale: float) -> None:
         actuator.biasprm = bias
 
 
+DESIGN_TEXT = "fingerexo_design"
+
+
+def model_design(spec: mujoco.MjSpec) -> dict | None:
+    """The design table a generated model was written from (its ``fingerexo_design`` custom text)."""
+    for text in spec.texts:
+        if text.name == DESIGN_TEXT:
+            return json.loads(text.data)
+    return None
+
+
+@functools.lru_cache(maxsize=16)
+def _generated_text(design) -> str:
+    from fingerexo_cli.model.generate import exo_model_text
+
+    return exo_model_text(design)
+
+
+def _regenerate(spec: mujoco.MjSpec, values: dict[str, float], path: Path, source) -> mujoco.MjSpec:
+    """The model regenerated from its own design table with ``values`` replaced (``trial.design``)."""
+    from fingerexo_cli.model import anatomy
+
+    recorded = model_design(spec)
+    if recorded is None:
+        raise SpecError(f"{source}: field 'design': {path} was not written by `fingerexo build-models` "
+                        f"(no '{DESIGN_TEXT}' custom text), so it has no design table to change")
+    for name, value in values.items():
+        if name not in anatomy.DESIGN_BOUNDS:
+            raise SpecError(f"{source}: field 'design.{name}': not a design value "
+                            f"(allowed: {', '.join(sorted(anatomy.DESIGN_BOUNDS))})")
+        lo, hi, why = anatomy.DESIGN_BOUNDS[name]
+        if not lo <= value <= hi:
+            raise SpecError(f"{source}: field 'design.{name}': {value:g} is outside [{lo:g}, {hi:g}] ({why})")
+    design = anatomy.Design(**recorded).with_values(**values)
+    return mujoco.MjSpec.from_string(_generated_text(design))
+
+
+def resolve_model_defaults(trial: TrialSpec, joint_names) -> TrialSpec:
+    """Drop default tracking weights and held angles of joints the model does not have (the defaults name
+    the rocking exoskeleton's joints); values the user set are kept, and checked by the build."""
+    updates = {}
+    joint_names = set(joint_names)
+    if "held_deg" not in trial.trajectory.model_fields_set:
+        held = {j: v for j, v in trial.trajectory.held_deg.items() if j in joint_names}
+        if held != trial.trajectory.held_deg:
+            updates["trajectory"] = trial.trajectory.model_copy(update={"held_deg": held})
+    if "weights" not in trial.cmc.model_fields_set:
+        weights = {j: v for j, v in trial.cmc.weights.items() if j in joint_names}
+        if weights != trial.cmc.weights:
+            updates["cmc"] = trial.cmc.model_copy(update={"weights": weights})
+    return trial.model_copy(update=updates) if updates else trial
+
+
 def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str] | None = None) -> BuiltModel:
-    """Compile ``trial.model`` with the trial's edits and reserve actuators for ``tracked`` joints."""
+    """Compile ``trial.model`` with the trial's edits and reserve actuators for ``tracked`` joints. The
+    returned model's ``trial`` is the spec with defaults fitted to the model (:func:`resolve_model_defaults`):
+    use it for the reference and the CMC."""
     start = time.perf_counter()
     path = Path(trial.model)
     if not path.is_file():
@@ -117,6 +175,9 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as exc:
         raise ModelError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from None
+    if trial.design:
+        spec = _regenerate(spec, trial.design, path, source)
+    trial = resolve_model_defaults(trial, [j.name for j in spec.joints])
 
     tendons = _named(spec.tendons)
     joints = _named(spec.joints)
@@ -200,4 +261,4 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         model=model, path=path, build_s=time.perf_counter() - start,
         joint_names=[model.joint(i).name for i in range(model.njnt)], actuator_names=actuator_names,
         muscle_ids=muscle_ids, exotendon_ids=exotendon_ids, reserve_ids=reserve_ids,
-        reserve_joint=reserve_joint, spring_tendon_ids=springs, misalignment_mm=misalignment)
+        reserve_joint=reserve_joint, spring_tendon_ids=springs, misalignment_mm=misalignment, trial=trial)

@@ -20,6 +20,7 @@ how they were made, so every number in them can be traced back to a source or to
 from __future__ import annotations
 
 import itertools
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -197,12 +198,12 @@ def _flexor_pulley_radius(name: str, geo: Geometry) -> float:
     return float(min(ketchum, min(limits) - 0.0005))
 
 
-def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzbaur") -> str:
-    passive = A.passive_joint_table()
+def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, design: A.Design, force_set: str = "holzbaur") -> str:
+    passive = A.passive_joint_table(design.pip_dip_stiffness_scale, design.damping_ratio)
     if fitted.mcp_springref_deg is not None:
         passive["mcp"]["springref_deg"] = fitted.mcp_springref_deg
     fpmax = A.fit_fpmax()
-    misalignment_m = A.MISALIGNMENT_MM / 1000.0
+    misalignment_m = design.misalignment_mm / 1000.0
     sites: dict[str, list[str]] = {b: [] for b in ("secondmc", *SEGMENTS)}
     wrap_geoms: dict[str, list[str]] = {b: [] for b in ("secondmc", *SEGMENTS)}
     exo_sites: dict[str, list[str]] = {s: [] for s in SEGMENTS}
@@ -237,7 +238,7 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
     for spec in A.MUSCLES:
         points = _path_points(spec.name, geo)
         first = points[0][1]
-        distance = fitted.forearm_distance_m.get(spec.name, 0.0)
+        distance = fitted.forearm_distance_m.get(spec.name, 0.0) + A.wrist_length_change_m(spec.name, design.wrist_flexion_deg)
         origin = first + np.array([0.0, distance, 0.0])          # proximal = +y in the secondmc frame
         sites["secondmc"].append(f'<site name="{spec.name}_forearm" pos="{_v(origin)}" class="muscle_pt"/>')
         path = [f'<site site="{spec.name}_forearm"/>']
@@ -250,8 +251,8 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
         tendons.append(f'<spatial name="{spec.name}_path" class="muscle_path">\n      '
                        + "\n      ".join(path) + "\n    </spatial>")
         alpha = np.deg2rad(spec.pennation_deg)
-        f0 = spec.f0_hz_n if force_set == "holzbaur" else spec.f0_mobl_n
-        l_slack = spec.l_slack_mobl_m
+        f0 = (spec.f0_hz_n if force_set == "holzbaur" else spec.f0_mobl_n) * design.muscle_f0_scale
+        l_slack = spec.l_slack_mobl_m + design.tendon_slack_blend * (spec.l_slack_hz_m - spec.l_slack_mobl_m)
         l0 = spec.l_opt_m * np.cos(alpha)
         lr = fitted.length_range_m.get(spec.name, (l_slack + 0.75 * l0, l_slack + 1.25 * l0))
         rng = ((lr[0] - l_slack) / l0, (lr[1] - l_slack) / l0)
@@ -260,12 +261,12 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
             f'lengthrange="{_v(lr)}" range="{_v(rng)}" lmin="{A.MUSCLE_LMIN}" lmax="{A.MUSCLE_LMAX}" '
             f'vmax="{A.MUSCLE_VMAX}" fpmax="{fpmax:.4g}" fvmax="{A.MUSCLE_FVMAX}" '
             f'timeconst="{A.MUSCLE_TAU_ACT_S} {A.MUSCLE_TAU_DEACT_S}" ctrlrange="0 1" class="muscle"/>'
-            f'  <!-- F0 {f0} N x cos({spec.pennation_deg} deg); l_opt {spec.l_opt_m} m; '
-            f'l_slack {l_slack} m [MoBL] -->')
+            f'  <!-- F0 {f0:.6g} N x cos({spec.pennation_deg} deg); l_opt {spec.l_opt_m} m; '
+            f"l_slack {l_slack:.6g} m ([MoBL] + {design.tendon_slack_blend:g} ([HZ] - [MoBL])) -->")
 
     exo_bodies = {}
     if with_exo:
-        _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_sites, tendons, actuators)
+        _exo_parts(geo, fitted, design, sites, wrap_geoms, exo_sites, cuff_sites, tendons, actuators)
 
     def body_xml(i: int, indent: str) -> str:
         joint = A.FINGER_JOINTS[i]
@@ -285,7 +286,7 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
         if seg == "distph":
             lines.append(f'{indent}  <site name="fingertip" pos="{_v(geo.length[seg] * u)}" size="0.001"/>')
         if with_exo:
-            lines += _exo_body_xml(seg, geo, exo_sites[seg], cuff_sites[seg], indent + "  ")
+            lines += _exo_body_xml(seg, geo, design, exo_sites[seg], cuff_sites[seg], indent + "  ")
         if i + 1 < len(A.FINGER_JOINTS):
             lines.append(body_xml(i + 1, indent + "  "))
         lines.append(f"{indent}</body>")
@@ -293,9 +294,11 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
 
     exo_note = ""
     if with_exo:
-        exo_note = (f'\n  <custom>\n    <numeric name="misalignment_mm" data="{A.MISALIGNMENT_MM:g}"/>\n  </custom>')
+        values = json.dumps(design.as_dict(), sort_keys=True).replace('"', "&quot;")
+        exo_note = (f'\n  <custom>\n    <numeric name="misalignment_mm" data="{design.misalignment_mm:g}"/>'
+                    f'\n    <text name="fingerexo_design" data="{values}"/>\n  </custom>')
     secondmc_lines = "\n      ".join(wrap_geoms["secondmc"] + sites["secondmc"])
-    model_name = "finger_exo" if with_exo else "finger"
+    model_name = f"finger_exo_{design.topology}" if with_exo else "finger"
     return f"""<!-- Generated by `fingerexo build-models` from fingerexo_cli/model/anatomy.py. Do not edit by hand:
      every value and its source is in anatomy.py and models/README.md. -->
 <mujoco model="{model_name}">
@@ -337,20 +340,27 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, force_set: str = "holzb
 """
 
 
-def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_sites, tendons, actuators):
-    """The 3-link exoskeleton: springs k1-k4, cuffs with exotendon guides, TE pulleys, actuators.
+def _exo_parts(geo, fitted, design: A.Design, sites, wrap_geoms, exo_sites, cuff_sites, tendons, actuators):
+    """The 3-link exoskeleton: springs k1-k4, exotendon guides and pulleys, actuators.
 
-    Topology (models/README.md): each exo link rocks on its phalanx about a strap hinge at mid-segment
-    (joints exo_prox/mid/dist). Across finger joint j the exoskeleton's hinge point E_j sits
-    ``misalignment_mm`` dorsal of the anatomical axis on the proximal side (base or exo link j-1); a spring
-    runs from E_j to a socket ``SPRING_POST_M`` above it on exo link j (k3 at MCP, k2 at PIP, k1 at DIP).
-    k4 runs from the base, on the same offset hinge line 5 mm lateral of k3, 15 mm along the proximal
-    exo link: farther from the finger joint than k3. With zero misalignment every spring has one end on
-    its anatomical axis, so finger rotation leaves its length unchanged.
+    Across finger joint j the exoskeleton's hinge point E_j sits ``misalignment_mm`` dorsal of the
+    anatomical axis on the proximal side (base or exo link j-1); a spring runs from E_j to a socket
+    ``spring_post_mm`` above it on exo link j (k3 at MCP, k2 at PIP, k1 at DIP). k4 runs from the base, on
+    the same offset hinge line ``k4_lateral_mm`` lateral of k3, to a socket ``k4_axial_mm`` along the
+    proximal exo link: farther from the finger joint than k3, its reaction taken by the grounded base.
+    With zero misalignment every spring has one end on its anatomical axis, so finger rotation leaves its
+    length unchanged; with an offset, flexion stretches it.
+
+    Topologies (:class:`anatomy.Design`): ``strapped`` fixes each exo link to its phalanx's strap and
+    guides the exotendons on the links; ``rocking`` lets each link rock on a strap hinge at mid-segment
+    (joints exo_prox/mid/dist) and guides the exotendons on cuffs strapped to the phalanges.
     """
     u1, n1, a1 = geo.long_axis["proxph"], geo.dorsal["proxph"], geo.axis["proxph"]
     o_mcp = geo.joint_pos["proxph"]
     strap = {seg: 0.5 * geo.length[seg] * geo.long_axis[seg] for seg in SEGMENTS}
+    misalignment_m = design.misalignment_mm / 1000.0
+    post_m = design.spring_post_mm / 1000.0
+    k4_axial_m, k4_lateral_m = design.k4_axial_mm / 1000.0, design.k4_lateral_mm / 1000.0
 
     def site(container, name, pos, dorsal_dir=None):
         user = f' user="{_v(dorsal_dir)}"' if dorsal_dir is not None else ""
@@ -359,21 +369,19 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
     # Base (on the metacarpal, grounded). Sites whose position moves with misalignment carry the dorsal
     # direction in `user` so the builder can set misalignment_mm (site += delta * user).
     site(sites["secondmc"], "k3_base", o_mcp + misalignment_m * n1, n1)
-    site(sites["secondmc"], "k4_base", o_mcp + misalignment_m * n1 + A.K4_LATERAL_M * a1, n1)
+    site(sites["secondmc"], "k4_base", o_mcp + misalignment_m * n1 + k4_lateral_m * a1, n1)
     springs = {"k3": ("k3_base", "proxph"), "k2": ("k2_prox", "midph"), "k1": ("k1_prox", "distph")}
-    site(exo_sites["proxph"], "k3_socket", misalignment_m * n1 + A.SPRING_POST_M * n1 - strap["proxph"], n1)
+    site(exo_sites["proxph"], "k3_socket", misalignment_m * n1 + post_m * n1 - strap["proxph"], n1)
     site(exo_sites["proxph"], "k4_socket",
-         misalignment_m * n1 + A.K4_LATERAL_M * a1 + A.K4_AXIAL_M * u1 - strap["proxph"], n1)
+         misalignment_m * n1 + k4_lateral_m * a1 + k4_axial_m * u1 - strap["proxph"], n1)
     for parent, child, name in (("proxph", "midph", "k2"), ("midph", "distph", "k1")):
         n_child = geo.dorsal[child]
         site(exo_sites[parent], f"{name}_prox", geo.joint_pos[child] + misalignment_m * n_child - strap[parent],
              n_child)
-        site(exo_sites[child], f"{name}_socket", (misalignment_m + A.SPRING_POST_M) * n_child - strap[child],
-             n_child)
+        site(exo_sites[child], f"{name}_socket", (misalignment_m + post_m) * n_child - strap[child], n_child)
     # Rest lengths at the nominal pose (all joints 0), written out: MuJoCo's default (-1) would take
     # them at the joints' spring references (MCP at 33 deg), which would preload the springs.
-    rest = {"k3": A.SPRING_POST_M, "k2": A.SPRING_POST_M, "k1": A.SPRING_POST_M,
-            "k4": A.K4_AXIAL_M}
+    rest = {"k3": post_m, "k2": post_m, "k1": post_m, "k4": k4_axial_m}
     for name in ("k1", "k2", "k3", "k4"):
         start = springs[name][0] if name in springs else "k4_base"
         tendons.append(f'<spatial name="{name}" stiffness="{A.HEALTHY_SPRINGS_N_PER_M[name]:g}" '
@@ -386,7 +394,7 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
     # the distal segment's frame (frames are parallel at q = 0).
     h = A.EXOTENDON_GUIDE_HEIGHT_M
     clearance = A.EXOTENDON_GUIDE_CLEARANCE_M
-    on_links = A.EXOTENDON_GUIDES_ON == "links"
+    on_links = design.topology == "strapped"
 
     def guide_list(seg):
         return exo_sites[seg] if on_links else cuff_sites[seg]
@@ -402,6 +410,7 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
         elements = [f'<site site="{tendon}_origin"/>']
         crossed = list(pulleys)
         for k, (seg, radius) in enumerate(pulleys.items()):
+            radius = radius * design.pulley_scale
             u, n, o = geo.long_axis[seg], geo.dorsal[seg], geo.joint_pos[seg]
             parent = parent_of[seg]
             if k == 0:
@@ -412,7 +421,7 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
                     guide_list(parent).append(f'<site name="{tendon}_{seg}_in" pos="{_v(pos - guide_origin(parent))}" class="exo_pt"/>')
                 elements.append(f'<site site="{tendon}_{seg}_in"/>')
             wrap_geoms[parent].append(
-                f'<geom name="{tendon}_pulley_{seg}" type="cylinder" size="{radius:g} 0.004" pos="{_v(o)}" '
+                f'<geom name="{tendon}_pulley_{seg}" type="cylinder" size="{radius:.6g} 0.004" pos="{_v(o)}" '
                 f'quat="{_v(_quat_z_to(geo.axis[seg]))}" class="wrap"/>')
             sites[parent].append(f'<site name="{tendon}_pulley_{seg}_side" pos="{_v(o + side * (radius + 0.003) * n)}" class="wrapside"/>')
             last = k + 1 == len(crossed)
@@ -421,21 +430,24 @@ def _exo_parts(geo, fitted, misalignment_m, sites, wrap_geoms, exo_sites, cuff_s
             elements += [f'<geom geom="{tendon}_pulley_{seg}" sidesite="{tendon}_pulley_{seg}_side"/>',
                          f'<site site="{tendon}_{seg}_out"/>']
         paths[tendon] = "\n      ".join(elements)
-    tfd, tfp, te = paths["TFD"], paths["TFP"], paths["TE"]
 
-    for name, body in (("TFD", tfd), ("TFP", tfp), ("TE", te)):
-        tendons.append(f'<spatial name="{name}_path" class="exotendon_path">\n      {body}\n    </spatial>')
+    c, w = design.exotendon_range_centre, A.EXOTENDON_OPERATING_WIDTH
+    r0, r1 = c - 0.5 * w, c + 0.5 * w
+    for name in ("TFD", "TFP", "TE"):
+        tendons.append(f'<spatial name="{name}_path" class="exotendon_path">\n      {paths[name]}\n    </spatial>')
         lr = fitted.length_range_m.get(name, (0.05, 0.10))
-        r0, r1 = A.EXOTENDON_OPERATING_RANGE
-        # A musculotendon actuator without passive force: MuJoCo's muscle gain and dynamics, no bias.
-        gain = [r0, r1, A.EXOTENDON_F0_N, 1.0, A.MUSCLE_LMIN, A.MUSCLE_LMAX, A.EXOTENDON_VMAX, 1.0, 1.0]
+        # A musculotendon actuator (MuJoCo's muscle gain and activation dynamics): without passive force
+        # where exotendon_fpmax = 0, else MuJoCo's muscle passive curve (a stretched cable's pretension).
+        gain = [r0, r1, design.exotendon_f0_N, 1.0, A.MUSCLE_LMIN, A.MUSCLE_LMAX, A.EXOTENDON_VMAX, 1.0, 1.0]
+        bias_prm = gain[:7] + [design.exotendon_fpmax, 1.0]    # fpmax is used by the passive (bias) term only
+        bias = (f'biastype="muscle" biasprm="{_v(bias_prm)}"' if design.exotendon_fpmax > 0 else 'biastype="none"')
         actuators.append(
-            f'<general name="{name}" tendon="{name}_path" dyntype="muscle" gaintype="muscle" biastype="none" '
+            f'<general name="{name}" tendon="{name}_path" dyntype="muscle" gaintype="muscle" {bias} '
             f'dynprm="{A.EXOTENDON_TAU_S} {A.EXOTENDON_TAU_S} 0" gainprm="{_v(gain)}" lengthrange="{_v(lr)}" '
             f'ctrlrange="0 1"/>')
 
 
-def _exo_body_xml(seg, geo, exo_sites, cuff_sites, indent):
+def _exo_body_xml(seg, geo, design: A.Design, exo_sites, cuff_sites, indent):
     u, n, length = geo.long_axis[seg], geo.dorsal[seg], geo.length[seg]
     strap = 0.5 * length * u
     link_len = 0.9 * length
@@ -445,11 +457,11 @@ def _exo_body_xml(seg, geo, exo_sites, cuff_sites, indent):
              f'{indent}  {_rod_inertial(A.CUFF_MASS_KG[seg], length, u, strap)}',
              f'{indent}  <geom type="box" size="0.009 {0.25 * length:.4g} 0.0015" pos="{_v(strap + 0.0095 * n)}" class="exo" rgba="0.5 0.5 0.55 0.6"/>']
     lines += [f"{indent}  {s}" for s in cuff_sites]
-    lines += [f"{indent}</body>",
-              f'{indent}<body name="{link}" pos="{_v(strap)}">',
-              f'{indent}  <joint name="{EXO_JOINTS[seg]}" type="hinge" axis="{_v(geo.axis[seg])}" '
-              f'damping="{A.EXO_STRAP_DAMPING:g}"/>',
-              f'{indent}  {_rod_inertial(A.EXO_LINK_MASS_KG[seg], link_len, u, np.zeros(3))}',
+    lines += [f"{indent}</body>", f'{indent}<body name="{link}" pos="{_v(strap)}">']
+    if design.topology == "rocking":
+        lines.append(f'{indent}  <joint name="{EXO_JOINTS[seg]}" type="hinge" axis="{_v(geo.axis[seg])}" '
+                     f'damping="{design.strap_damping:g}"/>')
+    lines += [f'{indent}  {_rod_inertial(A.EXO_LINK_MASS_KG[seg], link_len, u, np.zeros(3))}',
               f'{indent}  <geom type="capsule" fromto="{_v(-0.5 * link_len * u + 0.012 * n)} {_v(0.5 * link_len * u + 0.012 * n)}" size="0.0015" class="exo"/>']
     lines += [f"{indent}  {s}" for s in exo_sites]
     lines.append(f"{indent}</body>")
@@ -484,14 +496,16 @@ def _length_at(model: mujoco.MjModel, name: str, posture_deg: dict[str, float]) 
     return float(data.ten_length[model.tendon(f"{name}_path").id])
 
 
-def fit_model_values(geo: Geometry) -> Fitted:
+def fit_model_values(geo: Geometry, design: A.Design) -> Fitted:
     """Forearm-site distances and length ranges, from a first pass of the model (see module doc)."""
     fitted = Fitted()
-    draft = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, with_exo=True))
+    # The forearm sites are fitted at the wrist's neutral posture; the design's wrist angle then moves them.
+    neutral = design.with_values(wrist_flexion_deg=0.0)
+    draft = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, True, neutral))
     for spec in A.MUSCLES:
         target = 0.5 * sum(spec.mh_length_range_m)
         fitted.forearm_distance_m[spec.name] = target - _length_at(draft, spec.name, MID_POSTURE_DEG)
-    draft = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, with_exo=True))
+    draft = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, True, design))
     names = [m.name for m in A.MUSCLES] + ["TFD", "TFP", "TE"]
     for name, lengths in _sample_lengths(draft, names).items():
         fitted.length_range_m[name] = (float(lengths.min()), float(lengths.max()))
@@ -510,14 +524,14 @@ def relaxed_posture_deg(model: mujoco.MjModel, gravity: bool, seconds: float = 6
     return {j.name: float(np.rad2deg(data.qpos[model.jnt_qposadr[model.joint(j.name).id]])) for j in A.FINGER_JOINTS}
 
 
-def fit_mcp_springref(geo: Geometry, fitted: Fitted) -> float:
+def fit_mcp_springref(geo: Geometry, fitted: Fitted, design: A.Design) -> float:
     """MCP joint spring reference such that the relaxed finger (joint springs + passive muscle forces,
     no gravity) rests at the measured passive equilibrium [YA] 33.2 deg: the measurement is of the
     whole finger's passive moment, so the joint's own reference is what remains after the muscles'."""
     target = A.MCP_SPRINGREF_DEG
     fitted.mcp_springref_deg = target
     for _ in range(6):
-        model = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, with_exo=False))
+        model = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, False, design))
         error = relaxed_posture_deg(model, gravity=False)["mcp"] - target
         if abs(error) < 0.05:
             break
@@ -525,11 +539,30 @@ def fit_mcp_springref(geo: Geometry, fitted: Fitted) -> float:
     return fitted.mcp_springref_deg
 
 
-def model_texts() -> dict[str, str]:
+def exo_model_text(design: A.Design) -> str:
+    """The finger + exoskeleton MJCF of ``design`` (every fit of this module redone for it)."""
     geo = finger_geometry()
-    fitted = fit_model_values(geo)
-    fit_mcp_springref(geo, fitted)
-    return {"finger.xml": _mjcf(geo, fitted, with_exo=False), "finger_exo.xml": _mjcf(geo, fitted, with_exo=True)}
+    fitted = fit_model_values(geo, design)
+    fit_mcp_springref(geo, fitted, design)
+    return _mjcf(geo, fitted, True, design)
+
+
+def model_file_name(topology: str) -> str:
+    """``finger_exo.xml`` for the default topology, ``finger_exo_<topology>.xml`` for the others."""
+    return "finger_exo.xml" if topology == A.DEFAULT_TOPOLOGY else f"finger_exo_{topology}.xml"
+
+
+def model_texts() -> dict[str, str]:
+    """Every shipped model: the finger alone, and finger + exoskeleton for each topology, each with its
+    [CAL] values (``anatomy.design_for``)."""
+    geo = finger_geometry()
+    default = A.design_for(A.DEFAULT_TOPOLOGY)
+    fitted = fit_model_values(geo, default)
+    fit_mcp_springref(geo, fitted, default)
+    texts = {"finger.xml": _mjcf(geo, fitted, False, default)}
+    for topology in A.TOPOLOGIES:
+        texts[model_file_name(topology)] = exo_model_text(A.design_for(topology))
+    return texts
 
 
 def write_models(folder: Path) -> list[Path]:

@@ -6,6 +6,7 @@ scale factor, forces in N, times in s.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -158,6 +159,10 @@ class TrialSpec(Strict):
     k3: float | None = Field(None, description="spring k3 stiffness, N/m", ge=0, le=1e5)
     k4: float | None = Field(None, description="spring k4 stiffness, N/m", ge=0, le=1e5)
     misalignment_mm: float | None = Field(None, description="dorsal offset of the exo hinges, mm", ge=0, le=20)
+    design: dict[str, float] = Field(
+        default_factory=dict,
+        description="values of the model's design table (fingerexo_cli.model.anatomy.Design: exotendon_f0_N, "
+                    "pulley_scale, ...) to regenerate a model written by `fingerexo build-models` with")
     trajectory: Trajectory = Field(default_factory=Trajectory)
     cmc: CMCSettings = Field(default_factory=CMCSettings)
     excitation_bounds: dict[str, tuple[float, float]] = Field(
@@ -168,6 +173,14 @@ class TrialSpec(Strict):
                                   description="actuators that belong to the device (the rest are muscles)")
     device: DeviceSpec | None = Field(None, description="device controller for the exotendons (default: CMC)")
     seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
+
+    @field_validator("design")
+    @classmethod
+    def _design_values_finite(cls, value):
+        for name, number in value.items():
+            if not math.isfinite(number):
+                raise ValueError(f"{name}: must be a finite number, got {number}")
+        return value
 
     @field_validator("excitation_bounds")
     @classmethod

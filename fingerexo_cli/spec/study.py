@@ -302,7 +302,7 @@ def check_trial_against_model(trial: TrialSpec, source: str) -> None:
     from fingerexo_cli.model.build import build_model
     from fingerexo_cli.reference import reference_from_spec
 
-    build_model(trial, source=source)
+    trial = build_model(trial, source=source).trial
     joints = reference_from_spec(trial.trajectory).joints
     missing = [j for j in trial.cmc.weights if j not in joints]
     if missing:

@@ -77,7 +77,7 @@ def test_relaxed_rest_posture_in_young_adult_range():
 
 def test_passive_system_conserves_energy_without_damping(model):
     """Joint springs + spring tendons + gravity, no damping, no actuators, no limits: energy is constant."""
-    m = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
+    m = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo_rocking.xml"))    # the one with exo joints
     m.dof_damping[:] = 0.0
     m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_RK4)
     m.opt.timestep = 2e-5

@@ -1,0 +1,147 @@
+"""The design table (anatomy.Design): regeneration from trial.design, the two topologies, the springs in
+the load path, and the [CAL] table the shipped models carry."""
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from fingerexo_cli.errors import SpecError
+from fingerexo_cli.model import anatomy as A
+from fingerexo_cli.model.build import build_model, model_design
+from fingerexo_cli.spec.schema import TrialSpec
+from tests.conftest import MODELS
+
+ROCKING = MODELS / "finger_exo_rocking.xml"
+STRAPPED = MODELS / "finger_exo_strapped.xml" if A.DEFAULT_TOPOLOGY != "strapped" else MODELS / "finger_exo.xml"
+EXO_JOINTS = ("exo_prox", "exo_mid", "exo_dist")
+FLEXED_DEG = {"mcp": 60.0, "pip": 75.0, "dip": 50.0}
+
+
+def _pose(built, angles_deg):
+    d = mujoco.MjData(built.model)
+    for joint, angle in angles_deg.items():
+        d.qpos[built.joint_qpos(joint)] = np.deg2rad(angle)
+    mujoco.mj_forward(built.model, d)
+    return d
+
+
+def test_each_topology_file_records_its_design_and_the_calibrated_values():
+    for topology in A.TOPOLOGIES:
+        path = MODELS / ("finger_exo.xml" if topology == A.DEFAULT_TOPOLOGY else f"finger_exo_{topology}.xml")
+        recorded = model_design(mujoco.MjSpec.from_file(str(path)))
+        assert recorded == A.design_for(topology).as_dict(), path.name
+
+
+def test_strapped_links_have_no_rotation_of_their_own_rocking_links_do():
+    strapped = build_model(TrialSpec(model=STRAPPED))
+    rocking = build_model(TrialSpec(model=ROCKING))
+    assert not set(EXO_JOINTS) & set(strapped.joint_names)
+    assert set(EXO_JOINTS) <= set(rocking.joint_names)
+    # the defaults name the rocking joints; on the strapped model they are dropped, not an error
+    assert set(strapped.trial.cmc.weights) == {"mcp", "pip", "dip"}
+    assert not strapped.trial.trajectory.held_deg
+
+
+def test_a_joint_the_user_names_is_still_checked():
+    with pytest.raises(SpecError, match="exo_mid"):
+        build_model(TrialSpec(model=STRAPPED, cmc={"weights": {"mcp": 1000, "exo_mid": 0.1}}))
+
+
+def test_strapped_springs_stretch_with_flexion_and_load_the_phalanges():
+    """Links fixed to the straps: with the hinges offset dorsally, flexing a joint stretches the spring
+    that spans it (k3/k4 at MCP, k2 at PIP, k1 at DIP) and its tension acts on the distal phalanx's
+    subtree; with the offset at 0 nothing is stretched (each spring has an end on the anatomical axis)."""
+    from fingerexo_cli.cmc.reactions import TendonForces
+
+    spans = {"mcp": ("k3", "k4"), "pip": ("k2",), "dip": ("k1",)}
+    for misalignment in (0.0, 5.0):
+        built = build_model(TrialSpec(model=STRAPPED, misalignment_mm=misalignment))
+        for joint, springs in spans.items():
+            d = _pose(built, {joint: FLEXED_DEG[joint]})
+            for name in springs:
+                t = built.spring_tendon_ids[name]
+                stretch = d.ten_length[t] - built.model.tendon_lengthspring[t, 0]
+                if misalignment == 0.0 and name != "k4":
+                    assert abs(stretch) < 1e-6, (joint, name)
+                elif misalignment > 0.0:
+                    assert stretch > 1e-3, (joint, name)
+    built = build_model(TrialSpec(model=STRAPPED))
+    d = _pose(built, FLEXED_DEG)
+    forces = TendonForces(built.model)
+    tension = forces.tensions(d)
+    assert all(tension[t] > 0 for t in built.spring_tendon_ids.values())
+    body = forces.body_forces(d, np.where(np.isin(np.arange(built.model.ntendon),
+                                                  list(built.spring_tendon_ids.values())), tension, 0.0))
+    distph = built.model.body("exo_distph_link").id
+    assert np.linalg.norm(body[distph]) > 0.1, "k1 pulls on the distal link, which is fixed to the phalanx"
+    # Newton's third law: the springs' forces on all bodies sum to zero
+    np.testing.assert_allclose(body.sum(axis=0), 0.0, atol=1e-9)
+
+
+def test_rocking_springs_are_relieved_by_the_links_rocking():
+    """The reason the rocking topology leaves k1/k2 slack: at the flexed pose with its exo links free,
+    the distal springs' tension falls to a fraction once the links settle on their strap hinges."""
+    built = build_model(TrialSpec(model=ROCKING))
+    m = built.model
+    d = _pose(built, FLEXED_DEG)
+    k1 = built.spring_tendon_ids["k1"]
+    before = m.tendon_stiffness[k1] * (d.ten_length[k1] - m.tendon_lengthspring[k1, 0])
+    finger = [built.joint_dof(j) for j in ("mcp", "pip", "dip")]
+    for _ in range(3000):                          # finger held, links free
+        mujoco.mj_step(m, d)
+        d.qvel[finger] = 0.0
+        for joint, angle in FLEXED_DEG.items():
+            d.qpos[built.joint_qpos(joint)] = np.deg2rad(angle)
+    mujoco.mj_forward(m, d)
+    after = m.tendon_stiffness[k1] * (d.ten_length[k1] - m.tendon_lengthspring[k1, 0])
+    assert before > 0.1 and after < 0.5 * before
+
+
+def test_design_values_regenerate_the_model():
+    base = build_model(TrialSpec())
+    edited = build_model(TrialSpec(design={"exotendon_f0_N": 77.0, "pulley_scale": 0.8}))
+    ids = [edited.model.actuator(n).id for n in ("TFD", "TFP", "TE")]
+    np.testing.assert_allclose(edited.model.actuator_gainprm[ids, 2], 77.0)
+    te = edited.model.geom("TE_pulley_proxph").size[0]
+    assert te == pytest.approx(0.8 * A.EXOTENDON_PULLEYS_M["TE"]["proxph"])
+    assert base.model.geom("TE_pulley_proxph").size[0] != pytest.approx(te)
+
+
+def test_wrist_extension_stretches_the_flexors_and_slackens_the_extensors():
+    neutral = build_model(TrialSpec(design={"wrist_flexion_deg": 0.0}))
+    extended = build_model(TrialSpec(design={"wrist_flexion_deg": -30.0}))
+    lengths = {}
+    for name, built in (("neutral", neutral), ("extended", extended)):
+        d = _pose(built, {})
+        lengths[name] = {m: d.actuator_length[built.model.actuator(m).id] for m in ("FDSI", "FDPI", "EDCI", "EIP")}
+    for muscle, sign in (("FDSI", 1), ("FDPI", 1), ("EDCI", -1), ("EIP", -1)):
+        change_mm = 1000 * (lengths["extended"][muscle] - lengths["neutral"][muscle])
+        expected = 1000 * (A.wrist_length_change_m(muscle, -30.0) - A.wrist_length_change_m(muscle, 0.0))
+        assert sign * change_mm > 2.0 and change_mm == pytest.approx(expected, abs=1e-6), muscle
+
+
+@pytest.mark.parametrize("design, match", [
+    ({"not_a_value": 1.0}, "design.not_a_value"),
+    ({"exotendon_f0_N": 1e6}, r"design.exotendon_f0_N.*outside \[10, 200\]"),
+])
+def test_bad_design_values_are_one_line_errors(design, match):
+    with pytest.raises(SpecError, match=match):
+        build_model(TrialSpec(design=design))
+
+
+def test_a_model_without_a_design_table_cannot_take_design_values(tmp_path):
+    path = tmp_path / "plain.xml"
+    path.write_text((MODELS / "finger_exo.xml").read_text().replace('<text name="fingerexo_design"', '<text name="other"'))
+    with pytest.raises(SpecError, match="was not written by `fingerexo build-models`"):
+        build_model(TrialSpec(model=path, design={"pulley_scale": 1.0}))
+
+
+def test_calibration_table_values_are_inside_the_physical_bounds():
+    table = json.loads(A.CALIBRATION_FILE.read_text())
+    assert set(table["topologies"]) == set(A.TOPOLOGIES)
+    for topology, entry in table["topologies"].items():
+        for name, value in entry["values"].items():
+            lo, hi, _ = A.DESIGN_BOUNDS[name]
+            assert lo <= value <= hi, (topology, name)
