@@ -40,7 +40,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
     args = parser.parse_args()
     console = Console()
-    model = load_model(ROOT / "models" / "finger_exo.xml")
+    models = {name: load_model(ROOT / "models" / name) for name in {c.model for c in CASES}}
+    model = models["finger_exo.xml"]
     exo = exotendons_of(model)
     cases = [c for c in CASES if not args.effects or c.name in args.effects]
     magnitudes = ("large",) if args.quick else ("small", "large")
@@ -52,8 +53,9 @@ def main() -> None:
         for case in cases:
             for magnitude in magnitudes:
                 for noise in noises:
-                    r = run_case(model, exo, [case.instance(magnitude)], noise)
+                    r = run_case(models[case.model], exo, [case.instance(magnitude)], noise)
                     r |= {"effect": case.name, "location": case.location, "magnitude": magnitude, "noise_deg": noise,
+                          "model": case.model,
                           "pass": passes(r, noise)}
                     rows.append(r)
                     bar.advance(task)

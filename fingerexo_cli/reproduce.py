@@ -43,6 +43,11 @@ PAPER_HEALTHY = {"mean_muscle_force_N": 8.28, "mean_exotendon_force_N": 19.04, "
 PAPER_HEALTHY_RMS_DEG = {"mcp": 2.20, "pip": 1.24, "dip": 0.55}
 PAPER_IMBALANCE_RMS_DEG = {"mcp": 4.82, "pip": 25.53, "dip": 60.26}
 CALIBRATION_TOLERANCE = 0.25     # the healthy-trial numbers count as met within +-25 %
+# Findings read from the paper's low and high stiffness designs (Figs 10, 12, 13): they need both trials
+# to run to the end (a truncated trial's averages are not comparable).
+MIN_EFFECT_PCT = 0.5             # a direction counts only where the change is at least this (% of the mean)
+PAIR_FINDINGS = ("exo_oscillate_low", "tracking_improves_stiffness", "reaction_rises", "exotendon_force_rises",
+                 "muscle_force_flat")
 
 
 @dataclass
@@ -106,6 +111,14 @@ def _range_change_pct(grid: pd.DataFrame, metric: str, spring: str) -> float:
     return 100.0 * slope * span / float(ok[metric].mean())
 
 
+def _all_springs_change_pct(grid: pd.DataFrame, metric: str) -> float:
+    """Change of ``metric`` with every spring moved from its lowest to its highest grid value together
+    (the sum of the four slopes times each range), % of the metric's mean over the feasible designs."""
+    changes = [_range_change_pct(grid, metric, k) for k in SPRINGS]
+    changes = [c for c in changes if np.isfinite(c)]
+    return float(np.sum(changes)) if changes else float("nan")
+
+
 def _cv(grid: pd.DataFrame, metric: str) -> float:
     ok = grid[grid["status"] == "ok"]
     if metric not in ok or len(ok) < 2:
@@ -122,7 +135,17 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
           grid: pd.DataFrame) -> list[Finding]:
     """Every finding of the paper's §4.2-4.3 this run can measure, in the paper's order."""
     rows: list[Finding] = []
-    add = rows.append
+    pair_ok = low.get("status") == "ok" and high.get("status") == "ok"
+    pair_note = "" if pair_ok else "; ".join(
+        f"{name} design {m.get('status')}: {m.get('reason')}" for name, m in (("low", low), ("high", high))
+        if m.get("status") != "ok")
+
+    def add(finding: Finding) -> None:
+        if finding.key in PAIR_FINDINGS and not pair_ok:
+            finding.verdict = "departs"
+            finding.note = (finding.note + "; " if finding.note else "") + pair_note
+        rows.append(finding)
+
     has_exo = "exo_angle_metric_deg" in healthy and np.isfinite(healthy.get("exo_angle_metric_deg", np.nan))
 
     # --- the healthy trial: what the calibration fitted (not predictions) ---
@@ -169,11 +192,11 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
         stiff = g[(g["k3"] >= hi3) & (g["k4"] >= hi4)]["exo_angle_metric_deg"].mean()
         add(Finding("exo_metric_k3_k4", "4.2.1, Fig 8", "exo angle metric improves as k3 and k4 rise together",
                     "lower at high k3 and k4", f"{_fmt(soft)} deg (both low) -> {_fmt(stiff)} deg (both high)",
-                    _holds(stiff < soft), "mean over the lower and upper thirds of k3 and k4"))
+                    _holds(_pct(stiff, soft) <= -MIN_EFFECT_PCT), "mean over the lower and upper thirds of k3 and k4"))
         osc_low, osc_high = float(low.get("exo_angle_metric_deg", np.nan)), float(high.get("exo_angle_metric_deg", np.nan))
         add(Finding("exo_oscillate_low", "4.2.1, Fig 10", "exo links oscillate more at low stiffness",
                     "larger exo link excursions at low stiffness", f"exo angle metric {_fmt(osc_low)} deg (low) vs "
-                    f"{_fmt(osc_high)} deg (high)", _holds(osc_low > osc_high), "Fig 10's two designs"))
+                    f"{_fmt(osc_high)} deg (high)", _holds(_pct(osc_high, osc_low) <= -MIN_EFFECT_PCT), "Fig 10's two designs"))
     else:
         for key, section, text in (("exo_metric_k3_k4", "4.2.1, Fig 8", "exo angle metric improves as k3 and k4 rise together"),
                                    ("exo_oscillate_low", "4.2.1, Fig 10", "exo links oscillate more at low stiffness")):
@@ -182,11 +205,12 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
     slopes_err = grid_slopes(grid, "finger_angle_error_deg")
     add(Finding("finger_error_k3_over_k4", "4.2.1, Fig 9", "finger angle error improves more with k3 than with k4",
                 "d/dk3 < d/dk4 < 0", f"slopes k3 {_fmt(slopes_err['k3'])}, k4 {_fmt(slopes_err['k4'])} deg per 1000 N/m",
-                _holds(slopes_err["k3"] < 0 and slopes_err["k3"] < slopes_err["k4"])))
+                _holds(slopes_err["k3"] < 0 and slopes_err["k3"] < slopes_err["k4"]
+                       and _range_change_pct(grid, "finger_angle_error_deg", "k3") <= -MIN_EFFECT_PCT)))
     err_low, err_high = float(low.get("finger_angle_error_deg", np.nan)), float(high.get("finger_angle_error_deg", np.nan))
     add(Finding("tracking_improves_stiffness", "4.2.1, Fig 10", "increasing stiffness improves tracking",
                 "better tracking at high stiffness", f"{_fmt(err_low)} deg (low) -> {_fmt(err_high)} deg (high)",
-                _holds(err_high < err_low), "finger angle error metric (Eq. 4), Fig 10's two designs"))
+                _holds(_pct(err_high, err_low) <= -MIN_EFFECT_PCT), "finger angle error metric (Eq. 4), Fig 10's two designs"))
 
     # --- §4.2.2 joint reactions ---
     cv_jr, cv_err = _cv(grid, "joint_reaction_N"), _cv(grid, "finger_angle_error_deg")
@@ -200,11 +224,16 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
     add(Finding("reaction_k3_over_k4", "4.2.2, Fig 11", "joint reaction follows k3 more than k4",
                 "|d/dk3| > |d/dk4| (k4 grounded by the base)",
                 f"slopes k3 {_fmt(slopes_jr['k3'])}, k4 {_fmt(slopes_jr['k4'])} N per 1000 N/m",
-                _holds(abs(slopes_jr["k3"]) > abs(slopes_jr["k4"]))))
+                _holds(abs(slopes_jr["k3"]) > abs(slopes_jr["k4"])
+                       and abs(_range_change_pct(grid, "joint_reaction_N", "k3")) >= MIN_EFFECT_PCT)))
     jr_low, jr_high = float(low.get("joint_reaction_N", np.nan)), float(high.get("joint_reaction_N", np.nan))
     add(Finding("reaction_rises", "4.2.2, Fig 12", "joint reactions rise with stiffness",
                 "higher at high stiffness", f"{_fmt(jr_low, 4)} N (low) -> {_fmt(jr_high, 4)} N (high)",
-                _holds(jr_high > jr_low), "joint reaction metric (Eq. 6)"))
+                _holds(_pct(jr_high, jr_low) >= MIN_EFFECT_PCT), "joint reaction metric (Eq. 6), Fig 12's two designs"))
+    rise = _all_springs_change_pct(grid, "joint_reaction_N")
+    add(Finding("reaction_rises_grid", "4.2.2, Fig 11", "joint reactions rise with stiffness (over the grid)",
+                "higher at high stiffness", f"{rise:+.2f} % with all four springs from their lowest to their highest",
+                _holds(rise >= MIN_EFFECT_PCT), "sum of the four slopes x each range, % of the mean"))
     r = {j: float(healthy.get(f"rms_reaction_N_{j}", np.nan)) for j in ("mcp", "pip", "dip")}
     add(Finding("reaction_order", "5.1", "joint reactions grow from DIP to PIP to MCP (as Chao et al.)",
                 "DIP < PIP < MCP", " / ".join(f"{_fmt(v)}" for v in (r["dip"], r["pip"], r["mcp"])) + " N (DIP/PIP/MCP)",
@@ -224,9 +253,16 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
     add(Finding("exotendons_carry_most", "4.2.3, Fig 13", "the exotendons apply most of the force",
                 "19.04 N (exotendons) vs 8.28 N (muscles)", f"{_fmt(exo)} N vs {_fmt(mus)} N", _holds(exo > mus)))
     exo_low, exo_high = float(low.get("mean_exotendon_force_N", np.nan)), float(high.get("mean_exotendon_force_N", np.nan))
+    d_exo_pair = _pct(exo_high, exo_low)
     add(Finding("exotendon_force_rises", "4.2.3, Fig 13", "exotendon force rises with stiffness",
                 "higher at high stiffness", f"{_fmt(exo_low, 4)} N -> {_fmt(exo_high, 4)} N ({_pct(exo_high, exo_low):+.1f} %)",
-                _holds(exo_high > exo_low)))
+                _holds(d_exo_pair >= MIN_EFFECT_PCT), "Fig 13's two designs"))
+    rise = _all_springs_change_pct(grid, "mean_exotendon_force_N")
+    slopes_exo = grid_slopes(grid, "mean_exotendon_force_N")
+    add(Finding("exotendon_force_rises_grid", "4.2.3", "exotendon force rises with stiffness (over the grid)",
+                "higher at high stiffness", f"{rise:+.2f} % with all four springs from lowest to highest (slopes "
+                + ", ".join(f"{k} {_fmt(slopes_exo[k])}" for k in SPRINGS) + " N per 1000 N/m)",
+                _holds(rise >= MIN_EFFECT_PCT), "sum of the four slopes x each range, % of the mean"))
     mus_low, mus_high = float(low.get("mean_muscle_force_N", np.nan)), float(high.get("mean_muscle_force_N", np.nan))
     d_mus, d_exo = _pct(mus_high, mus_low), _pct(exo_high, exo_low)
     add(Finding("muscle_force_flat", "4.2.3", "stiffer springs do not raise the muscles' force",
@@ -294,12 +330,13 @@ def score(healthy: dict, low: dict, high: dict, experiments: dict[str, Experimen
     r15, r85 = comparison("recovery", "recovery_15"), comparison("recovery", "recovery_85")
     if r15 is not None and r85 is not None:
         fdsi85 = r85.get("delta_active_force_N_FDSI", np.nan)
-        bound = min(r15.get("bound_active_frac", np.nan), r85.get("bound_active_frac", np.nan))
+        b15, b85 = r15.get("bound_active_frac", np.nan), r85.get("bound_active_frac", np.nan)
         add(Finding("recovery", "4.3.5, Fig 19", "more active muscle force at 85 % than at 15 % recovery",
                     "more active force with recovery",
                     f"{_fmt(r15['active_muscle_force_N'])} N (15 %) -> {_fmt(r85['active_muscle_force_N'])} N (85 %)",
                     _holds(r85["active_muscle_force_N"] > r15["active_muscle_force_N"] and not r15["no_op"]),
-                    f"bound active >= {100 * bound:.0f} % of the trial in both; FDSI active change at 85 % {_fmt(fdsi85)} N"))
+                    f"bounds active {100 * b15:.0f} % (15 %) and {100 * b85:.0f} % (85 %) of the trial; FDSI "
+                    f"active force change at 85 % {_fmt(fdsi85)} N"))
     return rows
 
 

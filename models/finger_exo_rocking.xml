@@ -7,7 +7,7 @@
   </option>
   <custom>
     <numeric name="misalignment_mm" data="5"/>
-    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 60.0, &quot;exotendon_fpmax&quot;: 0.0, &quot;exotendon_range_centre&quot;: 1.0, &quot;k4_axial_mm&quot;: 15.0, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 5.0, &quot;muscle_f0_scale&quot;: 1.0, &quot;pip_dip_stiffness_scale&quot;: 1.0, &quot;pulley_scale&quot;: 1.0, &quot;spring_post_mm&quot;: 6.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.0, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: 0.0}"/>
+    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 60.0, &quot;exotendon_fpmax&quot;: 0.0, &quot;exotendon_range_centre&quot;: 1.0, &quot;k4_axial_mm&quot;: 15.0, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 5.0, &quot;muscle_f0_scale&quot;: 1.0, &quot;pip_dip_stiffness_scale&quot;: 1.0, &quot;pulley_scale&quot;: 1.0, &quot;spring_post_mm&quot;: 6.0, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.0, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: 0.0}"/>
   </custom>
   <size nuser_site="3"/>
   <default>

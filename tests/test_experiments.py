@@ -1,7 +1,7 @@
 """The paper's virtual experiments (§4.3): each hypothesis's direction, checked on our model.
 
-Where the model does not reproduce a direction the test stays, marked ``xfail(strict=True)`` with the
-physics: it runs every time and turns red the day the model starts to reproduce it (see the issue note).
+On the calibrated default model (models/README.md) every hypothesis goes the paper's way and every
+excitation bound the experiments set binds for part of the trial (none is a no-op).
 """
 
 import numpy as np
@@ -31,28 +31,43 @@ def _only(result):
     return result.comparison[0]
 
 
-@pytest.mark.xfail(strict=True, reason="our healthy CMC solution uses FDSI only passively (activation ~0): "
-                   "halving F0 halves its passive pull against the extension, so the extensors (TE) need less, "
-                   "not more; muscle force does fall (Eq. 7 < 0)")
 def test_i_weak_fdsi_dystrophy_lowers_muscle_force_and_raises_exotendon_force(results):
+    """Paper §4.3.1: muscles -25.38 %, exotendons +4.12 % (Eq. 7)."""
     c = _only(results["weak_fdsi"])
     assert c["eq7_muscle_force_change_N"] < 0 and c["eq7_exotendon_force_change_N"] > 0
+    assert c["delta_force_N_FDSI"] < 0
+    assert results["weak_fdsi"].holds
 
 
-def test_i_weak_fdsi_dystrophy_lowers_fdsi_and_average_muscle_force(results):
-    c = _only(results["weak_fdsi"])
-    assert c["delta_force_N_FDSI"] < 0 and c["eq7_muscle_force_change_N"] < 0
-
-
-@pytest.mark.xfail(strict=True, reason="FDSI's excitation never reaches 0.05 in the healthy solution, so the "
-                   "bound is never active and the variant equals healthy (the table reports no_op)")
 def test_i_weak_fdsi_excitation_lowers_muscle_force_and_raises_exotendon_force(results):
+    """Paper §4.3.1: muscles -13.76 %, exotendons +2.47 % with u_FDSI <= 0.05, which binds."""
     c = _only(results["weak_fdsi_excitation"])
+    assert c["bound_active_frac"] > 0 and not c["no_op"]
     assert c["eq7_muscle_force_change_N"] < 0 and c["eq7_exotendon_force_change_N"] > 0
+    assert results["weak_fdsi_excitation"].holds
 
 
-def test_bounds_that_never_bind_are_reported_as_no_ops(results):
-    assert _only(results["weak_fdsi_excitation"])["no_op"]
+def test_the_larger_force_loss_needs_the_larger_exotendon_increase(results):
+    """Hypothesis (i)'s degree: dystrophy (F0 x 0.5) costs more muscle force than the 0.05 cap here, and
+    needs more exotendon force (the paper: -25.38/+4.12 % against -13.76/+2.47 %)."""
+    dystrophy, cap = _only(results["weak_fdsi"]), _only(results["weak_fdsi_excitation"])
+    assert dystrophy["eq7_muscle_force_change_N"] < cap["eq7_muscle_force_change_N"] < 0
+    assert dystrophy["eq7_exotendon_force_change_N"] > cap["eq7_exotendon_force_change_N"] > 0
+
+
+def test_a_bound_that_never_binds_is_reported_as_a_no_op():
+    from fingerexo_cli.experiments import compare
+
+    names = ("FDSI", "FDPI", "EDCI", "EIP", "TFD", "TFP", "TE")
+    healthy = {"status": "ok", **{f"{k}_{n}": 1.0 for n in names
+                                  for k in ("mean_force_N", "mean_active_force_N", "mean_excitation")},
+               **{f"rms_deg_{j}": 1.0 for j in ("mcp", "pip", "dip")}}
+    never = compare(healthy, {**healthy, "bound_active_frac_FDSI": 0.0}, ("FDSI",))
+    binds = compare(healthy, {**healthy, "bound_active_frac_FDSI": 0.3}, ("FDSI",))
+    assert never["no_op"] and not binds["no_op"] and binds["bound_active_frac"] == 0.3
+
+
+def test_imbalance_bounds_bind_most_of_the_trial(results):
     imbalance = _only(results["imbalance"])
     assert not imbalance["no_op"] and imbalance["bound_active_frac"] > 0.5
 
@@ -76,12 +91,12 @@ def test_iv_contracture_raises_fdsi_force_most_at_start_and_end(results):
     assert results["contracture"].holds
 
 
-@pytest.mark.xfail(strict=True, reason="the finger muscles' excitations stay below 0.15 in the healthy "
-                   "solution (exotendons are stronger and so cheaper in Eq. 3): both recovery bounds are "
-                   "no-ops and give the same active force")
 def test_v_more_recovery_gives_more_active_muscle_force(results):
+    """Paper §4.3.5: more active muscle force at 85 % than at 15 % recovery; both bounds bind."""
     rows = {c["variant"]: c for c in results["recovery"].comparison}
+    assert rows["recovery_15"]["bound_active_frac"] > 0 and rows["recovery_85"]["bound_active_frac"] > 0
     assert rows["recovery_85"]["active_muscle_force_N"] > rows["recovery_15"]["active_muscle_force_N"]
+    assert results["recovery"].holds
 
 
 def test_experiment_cli_writes_variant_table_and_rejects_unknown_names(tmp_path):

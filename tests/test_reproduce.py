@@ -44,7 +44,7 @@ def _metrics(jr_k3, jr_k4):
 
 
 def _trial(jr, exo, mus, err, exo_angle):
-    return {"joint_reaction_N": jr, "mean_exotendon_force_N": exo, "mean_muscle_force_N": mus,
+    return {"status": "ok", "joint_reaction_N": jr, "mean_exotendon_force_N": exo, "mean_muscle_force_N": mus,
             "finger_angle_error_deg": err, "exo_angle_metric_deg": exo_angle, "mean_muscle_excitation": 0.05,
             "rms_deg_mcp": 1.0, "rms_deg_pip": 1.0, "rms_deg_dip": 1.0, "rms_reaction_N_mcp": 30.0,
             "rms_reaction_N_pip": 20.0, "rms_reaction_N_dip": 10.0}
@@ -69,6 +69,10 @@ def test_score_reads_each_direction_from_the_data():
     # every infeasible design here has k1 = 750 > k3 or k2 > k3 for some: the ordering row is computed
     assert by_k3["infeasible_violate_order"].verdict in ("holds", "departs")
     assert by_k4["infeasible_violate_order"].verdict == "departs"       # no infeasible design at all
+    # a truncated (infeasible) high design cannot show a direction, whatever its averages say
+    failed = dict(high, status="infeasible", reason="tracking error at dip")
+    truncated = {f.key: f for f in score(healthy, low, failed, {}, _grid(_metrics(4.0, 1.0)))}
+    assert truncated["reaction_rises"].verdict == "departs" and "infeasible" in truncated["reaction_rises"].note
     # k1 and k2 move the reaction by 0.25 N of ~22 N (1.1 %) and the exotendon force by 0.15 / 11 N (1.4 %)
     assert by_k3["k1_k2_load_path"].verdict == "departs"
 

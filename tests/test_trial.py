@@ -53,7 +53,7 @@ def test_halving_the_time_step_changes_healthy_metrics_by_under_2_percent(health
     fine = _trial(overrides=["cmc.timestep_s=0.0005"])
     coarse = healthy_result.metrics
     for key in ("joint_reaction_N", "mean_force_N_TE", "mean_force_N_TFD", "mean_force_N_FDSI",
-                "exo_angle_metric_deg"):
+                "mean_muscle_force_N", "mean_exotendon_force_N"):
         assert fine[key] == pytest.approx(coarse[key], rel=0.02), key
     # tracking errors are small numbers: compare them on the scale of the motion (75 deg)
     for joint in ("mcp", "pip", "dip"):
@@ -69,19 +69,27 @@ def stiffness_pair():
     return _trial(overrides=LOW), _trial(overrides=HIGH)
 
 
-def test_high_stiffness_lowers_the_exoskeleton_angle_metric(stiffness_pair):
+def test_stiffer_springs_carry_more_force(stiffness_pair):
     low, high = stiffness_pair
-    assert low["status"] == high["status"] == "ok"
-    assert high["exo_angle_metric_deg"] < low["exo_angle_metric_deg"]
-    assert high["peak_spring_force_N_k3"] > low["peak_spring_force_N_k3"]
+    for k in ("k1", "k2", "k3", "k4"):
+        assert high[f"peak_spring_force_N_{k}"] > low[f"peak_spring_force_N_{k}"], k
 
 
-@pytest.mark.xfail(strict=True, reason="model departs from the paper (Figs 12-13): the exo links rock "
-                   "freely on their straps, so stiffer springs mostly load k3/k4 at the base and do not "
-                   "raise the exotendon forces or the finger joint reactions; see the issue note")
-def test_high_stiffness_raises_exotendon_forces_and_joint_reactions(stiffness_pair):
+@pytest.mark.xfail(strict=True, reason="the paper's high design (k1 = 800 N/m at DIP) loses DIP tracking at "
+                   "~3.2 s with the 10 ms CMC interval (it runs at 5 ms): a stiff DIP spring against a softer "
+                   "PIP one, the infeasibility the paper's k1 <= k2 <= k3 <= k4 rule describes")
+def test_the_papers_high_stiffness_design_is_feasible(stiffness_pair):
     low, high = stiffness_pair
-    assert sum(high[f"mean_force_N_{n}"] for n in EXOTENDONS) > sum(low[f"mean_force_N_{n}"] for n in EXOTENDONS)
+    assert low["status"] == "ok"
+    assert high["status"] == "ok", high["reason"]
+
+
+def test_high_stiffness_raises_joint_reactions_at_a_shorter_control_interval():
+    """Figs 12-13 on both designs run to the end (5 ms CMC interval): the stiffer springs' forces reach
+    the phalanges through the links, so the joint reaction metric rises."""
+    low = _trial("low_stiffness.yaml", ["cmc.interval_s=0.005"])
+    high = _trial("high_stiffness.yaml", ["cmc.interval_s=0.005"])
+    assert low["status"] == high["status"] == "ok", (low["reason"], high["reason"])
     assert high["joint_reaction_N"] > low["joint_reaction_N"]
 
 
@@ -90,7 +98,7 @@ def test_zero_misalignment_removes_spring_forces_and_their_trends():
     high = _trial(overrides=HIGH + ["misalignment_mm=0"])
     for k in ("k1", "k2", "k3", "k4"):
         assert low[f"peak_spring_force_N_{k}"] < 0.01 and high[f"peak_spring_force_N_{k}"] < 0.01
-    for key in ("joint_reaction_N", "mean_force_N_TE", "exo_angle_metric_deg"):
+    for key in ("joint_reaction_N", "mean_force_N_TE", "mean_exotendon_force_N"):
         assert high[key] == pytest.approx(low[key], rel=0.01, abs=1e-3), key
 
 

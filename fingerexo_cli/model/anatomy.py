@@ -123,6 +123,9 @@ WRIST_LENGTH_CHANGE_MM = {
 }
 
 
+FLEXED_POSE_DEG = {"mcp": 60.0, "pip": 75.0, "dip": 50.0}   # paper Eq. (1) peak of the healthy trial (§3.2)
+
+
 def wrist_length_change_m(muscle: str, wrist_flexion_deg: float) -> float:
     """Musculotendon length change of ``muscle`` at a wrist angle (linear between the [MH] samples)."""
     return 1e-3 * float(np.interp(wrist_flexion_deg, WRIST_ANGLES_DEG, WRIST_LENGTH_CHANGE_MM[muscle]))
@@ -214,6 +217,8 @@ class Design:
     damping_ratio: zeta of every finger joint, B = 2 zeta sqrt(K I).
     muscle_f0_scale: the four muscles' F0 times this, from Holzbaur 2005's forces (1: PCSA x 45 N/cm^2, the
       paper's model) up to MoBL-ARMS's (Saul et al. 2015, 2.4-2.9x): the two sources disagree (facts §7.4).
+    spring_rest_flexion: the springs are at their rest length in this fraction of the paper's flexed pose
+      (MCP 60, PIP 75, DIP 50 deg; 0: the finger straight): where the device is put on unloaded.
     tendon_slack_blend: tendon slack lengths between MoBL-ARMS's (0, whose paths the forearm sites match) and
       Holzbaur 2005's (1, the paper's model; shorter for FDPI, EDCI, EIP), l_s = l_MoBL + blend (l_HZ - l_MoBL).
     wrist_flexion_deg: the wrist posture the isolated finger is held in (the paper does not give it):
@@ -236,6 +241,7 @@ class Design:
     muscle_f0_scale: float = 1.0
     wrist_flexion_deg: float = 0.0
     tendon_slack_blend: float = 0.0
+    spring_rest_flexion: float = 0.0
 
     def __post_init__(self):
         if self.topology not in TOPOLOGIES:
@@ -263,6 +269,7 @@ DESIGN_BOUNDS: dict[str, tuple[float, float, str]] = {
     "strap_damping": (1.0e-5, 1.0e-2, "soft tissue under a strap"),
     "muscle_f0_scale": (1.0, 2.65, "Holzbaur 2005 forces up to MoBL-ARMS (Saul 2015) forces"),
     "wrist_flexion_deg": (-45.0, 45.0, "MyoHand's wrist flexion range"),
+    "spring_rest_flexion": (0.0, 1.0, "the device is donned somewhere between straight and fully flexed"),
     "tendon_slack_blend": (0.0, 1.0, "between the two published slack-length sets (MoBL-ARMS, Holzbaur 2005)"),
 }
 DEFAULT_TOPOLOGY = "strapped"

@@ -164,6 +164,7 @@ class Fitted:
 
     forearm_distance_m: dict[str, float] = field(default_factory=dict)
     length_range_m: dict[str, tuple[float, float]] = field(default_factory=dict)
+    spring_rest_m: dict[str, float] = field(default_factory=dict)
     mcp_springref_deg: float | None = None
 
 
@@ -381,7 +382,9 @@ def _exo_parts(geo, fitted, design: A.Design, sites, wrap_geoms, exo_sites, cuff
         site(exo_sites[child], f"{name}_socket", (misalignment_m + post_m) * n_child - strap[child], n_child)
     # Rest lengths at the nominal pose (all joints 0), written out: MuJoCo's default (-1) would take
     # them at the joints' spring references (MCP at 33 deg), which would preload the springs.
+    # With ``spring_rest_flexion`` > 0 they are at rest in that share of the flexed pose (fitted on a draft).
     rest = {"k3": post_m, "k2": post_m, "k1": post_m, "k4": k4_axial_m}
+    rest.update(fitted.spring_rest_m)
     for name in ("k1", "k2", "k3", "k4"):
         start = springs[name][0] if name in springs else "k4_base"
         tendons.append(f'<spatial name="{name}" stiffness="{A.HEALTHY_SPRINGS_N_PER_M[name]:g}" '
@@ -486,14 +489,14 @@ def _sample_lengths(model: mujoco.MjModel, names: list[str], n: int = 9) -> dict
     return {nm: np.array(v) for nm, v in out.items()}
 
 
-def _length_at(model: mujoco.MjModel, name: str, posture_deg: dict[str, float]) -> float:
+def _length_at(model: mujoco.MjModel, name: str, posture_deg: dict[str, float], suffix: str = "_path") -> float:
     data = mujoco.MjData(model)
     for joint, value in posture_deg.items():
         data.qpos[model.jnt_qposadr[model.joint(joint).id]] = np.deg2rad(value)
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     mujoco.mj_tendon(model, data)
-    return float(data.ten_length[model.tendon(f"{name}_path").id])
+    return float(data.ten_length[model.tendon(f"{name}{suffix}").id])
 
 
 def fit_model_values(geo: Geometry, design: A.Design) -> Fitted:
@@ -509,6 +512,10 @@ def fit_model_values(geo: Geometry, design: A.Design) -> Fitted:
     names = [m.name for m in A.MUSCLES] + ["TFD", "TFP", "TE"]
     for name, lengths in _sample_lengths(draft, names).items():
         fitted.length_range_m[name] = (float(lengths.min()), float(lengths.max()))
+    if design.spring_rest_flexion > 0.0:
+        pose = {j: design.spring_rest_flexion * a for j, a in A.FLEXED_POSE_DEG.items()}
+        for name in ("k1", "k2", "k3", "k4"):
+            fitted.spring_rest_m[name] = _length_at(draft, name, pose, suffix="")
     return fitted
 
 
@@ -527,11 +534,14 @@ def relaxed_posture_deg(model: mujoco.MjModel, gravity: bool, seconds: float = 6
 def fit_mcp_springref(geo: Geometry, fitted: Fitted, design: A.Design) -> float:
     """MCP joint spring reference such that the relaxed finger (joint springs + passive muscle forces,
     no gravity) rests at the measured passive equilibrium [YA] 33.2 deg: the measurement is of the
-    whole finger's passive moment, so the joint's own reference is what remains after the muscles'."""
+    whole finger's passive moment, so the joint's own reference is what remains after the muscles'. The
+    measurement is taken with the wrist neutral ([ASSUMED]: [YA] gives no wrist posture), so the fit is
+    too: a design's wrist posture then flexes or extends the relaxed finger (tenodesis)."""
     target = A.MCP_SPRINGREF_DEG
     fitted.mcp_springref_deg = target
+    neutral = design.with_values(wrist_flexion_deg=0.0)
     for _ in range(6):
-        model = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, False, design))
+        model = mujoco.MjModel.from_xml_string(_mjcf(geo, fitted, False, neutral))
         error = relaxed_posture_deg(model, gravity=False)["mcp"] - target
         if abs(error) < 0.05:
             break

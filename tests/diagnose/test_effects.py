@@ -27,13 +27,19 @@ def trial(model):
     return synthesize(model, EXO, duration_s=4.0, seed=5)
 
 
-def test_library_has_the_issues_effects_each_with_bounds_units_and_locations(model):
+@pytest.fixture(scope="module")
+def rocking():
+    """The topology whose exo links rock on strap hinges (interface compliance acts there)."""
+    return load_model(MODELS / "finger_exo_rocking.xml")
+
+
+def test_library_has_the_issues_effects_each_with_bounds_units_and_locations(model, rocking):
     wanted = {"nonlinear_passive_stiffness", "joint_damping", "coulomb_friction", "tendon_friction",
               "actuator_inertia", "interface_compliance", "joint_offset", "segment_mass", "sensor_offset",
               "cable_slack", "passive_muscle_scale"}
     assert wanted <= set(LIBRARY)
     for effect in LIBRARY.values():
-        assert effect.locations(model, EXO), effect.name
+        assert effect.locations(model, EXO) or effect.locations(rocking, EXO), effect.name
         for p in effect.params:
             assert p.lo <= p.typical <= p.hi and p.unit
     assert {c.name for c in CASES} == set(LIBRARY)
@@ -109,19 +115,20 @@ def test_reflected_inertia_lowers_the_joints_natural_frequency(model, trial):
     assert added[dof, dof] == pytest.approx(2e-4) and np.abs(np.delete(added.ravel(), dof * model.nv + dof)).max() < 1e-15
 
 
-def test_a_stiffer_strap_holds_the_exoskeleton_link(model, trial):
-    nominal = replay(model, trial, EXO)
-    strapped = replay(make_plan(model, EXO, [EffectInstance("interface_compliance", "exo_dist", {"k_Nm_per_rad": 0.05})]),
+def test_a_stiffer_strap_holds_the_exoskeleton_link(rocking):
+    trial = synthesize(rocking, EXO, duration_s=4.0, seed=5)
+    nominal = replay(rocking, trial, EXO)
+    strapped = replay(make_plan(rocking, EXO, [EffectInstance("interface_compliance", "exo_dist", {"k_Nm_per_rad": 0.05})]),
                       trial, EXO)
     assert np.sqrt(np.mean(strapped.angle_rad["exo_dist"] ** 2)) < 0.8 * np.sqrt(np.mean(nominal.angle_rad["exo_dist"] ** 2))
 
 
-def test_screening_regressors_match_each_effects_own_force(model):
+def test_screening_regressors_match_each_effects_own_force(model, rocking):
     """Linear least squares on the inverse-dynamics residual recovers an effect's parameters from
     noise-free data (the regressors are the effect's force, with the right sign and scale)."""
-    for inst in (EffectInstance("joint_damping", "pip", {"c_Nms": 1e-3, "exponent": 1.0}),
-                 EffectInstance("joint_offset", "mcp", {"delta_rad": 0.1}),
-                 EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.02})):
+    for model, inst in ((model, EffectInstance("joint_damping", "pip", {"c_Nms": 1e-3, "exponent": 1.0})),
+                        (model, EffectInstance("joint_offset", "mcp", {"delta_rad": 0.1})),
+                        (rocking, EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.02}))):
         trials = [synthesize(model, EXO, duration_s=4.0, seed=s, effects=[inst]) for s in (1, 2)]
         best = screen(context_from_trials(model, trials, EXO))[0]
         assert (best.name, best.location) == (inst.name, inst.location)

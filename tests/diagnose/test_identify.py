@@ -25,10 +25,15 @@ def model():
     return load_model(MODELS / "finger_exo.xml")
 
 
+@pytest.fixture(scope="module")
+def models():
+    return {name: load_model(MODELS / name) for name in {c.model for c in CASES}}
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_names_every_effect_fits_its_curve_and_closes_the_gap(model, case):
+def test_names_every_effect_fits_its_curve_and_closes_the_gap(models, case):
     hidden = case.instance("large")
-    r = run_case(model, EXO, [hidden], noise_deg=0.2, duration_s=DURATION_S)
+    r = run_case(models[case.model], EXO, [hidden], noise_deg=0.2, duration_s=DURATION_S)
     assert r["named_exactly"], f"hid {hidden}, named {r['named']}"
     error = r["curve_error"][f"{case.name}@{case.location}"]
     assert error <= CURVE_TOLERANCE, f"curve error {error:.3f}"
