@@ -8,6 +8,9 @@ from fingerexo_cli.model import anatomy as A
 from tests.conftest import MODELS
 
 
+DESIGN = A.design_for(A.DEFAULT_TOPOLOGY)      # the [CAL] values finger_exo.xml was generated with
+
+
 @pytest.fixture(scope="module")
 def model():
     return mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
@@ -33,19 +36,20 @@ def _bias(model, i, norm_length):
 @pytest.mark.parametrize("spec", A.MUSCLES, ids=lambda s: s.name)
 def test_isometric_force_at_optimal_length_is_f0_cos_pennation(model, spec):
     i = model.actuator(spec.name).id
-    expected = spec.f0_hz_n * np.cos(np.deg2rad(spec.pennation_deg))
+    expected = spec.f0_hz_n * DESIGN.muscle_f0_scale * np.cos(np.deg2rad(spec.pennation_deg))
     assert _gain(model, i, 1.0) == pytest.approx(expected, rel=0.02)
 
 
 @pytest.mark.parametrize("spec", A.MUSCLES, ids=lambda s: s.name)
 def test_hill_mapping_optimal_length_and_slack(model, spec):
-    """L0 = l_opt cos(alpha) and the slack length is MoBL's (models/README.md)."""
+    """L0 = l_opt cos(alpha) and the slack length lies between MoBL's and Holzbaur's as the design says."""
     i = model.actuator(spec.name).id
     prm = model.actuator_gainprm[i]
     lr = model.actuator_lengthrange[i]
     l0 = (lr[1] - lr[0]) / (prm[1] - prm[0])
     assert l0 == pytest.approx(spec.l_opt_m * np.cos(np.deg2rad(spec.pennation_deg)), rel=1e-5)
-    assert lr[0] - prm[0] * l0 == pytest.approx(spec.l_slack_mobl_m, abs=1e-5)
+    expected = spec.l_slack_mobl_m + DESIGN.tendon_slack_blend * (spec.l_slack_hz_m - spec.l_slack_mobl_m)
+    assert lr[0] - prm[0] * l0 == pytest.approx(expected, abs=1e-5)
 
 
 @pytest.mark.parametrize("name", [m.name for m in A.MUSCLES])
@@ -69,10 +73,17 @@ def test_force_velocity_shape(model, name):
     assert _gain(model, i, 1.0, 5.0) == pytest.approx(A.MUSCLE_FVMAX * iso, rel=1e-9)
 
 
-def test_exotendons_have_no_passive_force_and_wide_force_range(model):
+def test_exotendons_are_musculotendon_units_as_designed(model):
+    """Normalised length over the finger's ROM centred on the design's range centre, width 0.5; passive
+    (pretension) force only where the design gives exotendon_fpmax > 0, rising with stretch."""
     for name in ("TFD", "TFP", "TE"):
         i = model.actuator(name).id
-        assert model.actuator_biastype[i] == int(mujoco.mjtBias.mjBIAS_NONE)
         r0, r1 = model.actuator_gainprm[i, :2]
-        ends = [_gain(model, i, x) / _gain(model, i, 1.0) for x in (r0, r1)]
-        assert min(ends) > 0.6, "exotendon keeps >60 % of its force over the excursion of the finger's range"
+        assert (r0 + r1) / 2 == pytest.approx(DESIGN.exotendon_range_centre) and r1 - r0 == pytest.approx(0.5)
+        assert model.actuator_gainprm[i, 2] == pytest.approx(DESIGN.exotendon_f0_N)
+        if DESIGN.exotendon_fpmax > 0:
+            assert model.actuator_biastype[i] == int(mujoco.mjtBias.mjBIAS_MUSCLE)
+            stretch = [_bias(model, i, x) for x in (1.0, 1.1, 1.3)]
+            assert stretch[0] == pytest.approx(0.0, abs=1e-9) and 0 < stretch[1] < stretch[2]
+        else:
+            assert model.actuator_biastype[i] == int(mujoco.mjtBias.mjBIAS_NONE)
