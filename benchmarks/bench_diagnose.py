@@ -23,9 +23,8 @@ from rich.progress import Progress
 from rich.table import Table
 
 from fingerexo_cli.diagnose.effects import EffectInstance
-from fingerexo_cli.diagnose.matrix import CASES, NOISE_LEVELS_DEG, passes, run_case
+from fingerexo_cli.diagnose.matrix import CASES, NOISE_LEVELS_DEG, passes, rig_model, run_case
 from fingerexo_cli.diagnose.run import exotendons_of
-from fingerexo_cli.model.build import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 1.0}),
@@ -40,8 +39,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
     args = parser.parse_args()
     console = Console()
-    models = {name: load_model(ROOT / "models" / name) for name in {c.model for c in CASES}}
-    model = models["finger_exo.xml"]
+    model = rig_model()
     exo = exotendons_of(model)
     cases = [c for c in CASES if not args.effects or c.name in args.effects]
     magnitudes = ("large",) if args.quick else ("small", "large")
@@ -53,9 +51,8 @@ def main() -> None:
         for case in cases:
             for magnitude in magnitudes:
                 for noise in noises:
-                    r = run_case(models[case.model], exo, [case.instance(magnitude)], noise)
+                    r = run_case(model, exo, [case.instance(magnitude)], noise)
                     r |= {"effect": case.name, "location": case.location, "magnitude": magnitude, "noise_deg": noise,
-                          "model": case.model,
                           "pass": passes(r, noise)}
                     rows.append(r)
                     bar.advance(task)

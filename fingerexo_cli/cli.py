@@ -190,11 +190,18 @@ def diagnose(model: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.xml",
 
 @app.command("build-models")
 @clean_errors
-def build_models(out: Path = typer.Option(REPO_ROOT / "models", "--out", help="folder for the MJCF files")):
-    """Regenerate models/finger.xml and models/finger_exo.xml from the parameter tables."""
+def build_models(out: Optional[Path] = typer.Option(None, "--out", help="folder for the MJCF files "
+                                                      "(default models/, with --priors results/models_prior/)"),
+                 priors: bool = typer.Option(False, "--priors", help="the design priors [ASSUMED], not the "
+                                                                    "calibrated [CAL] values")):
+    """Regenerate models/finger.xml, finger_exo.xml (strapped) and finger_exo_rocking.xml from the parameter
+    tables and the [CAL] table (--priors: from the priors alone, e.g. a virtual rig for `fingerexo synth`)."""
     from fingerexo_cli.model.generate import write_models
 
-    for path in write_models(out):
+    out = out or (REPO_ROOT / "results" / "models_prior" if priors else REPO_ROOT / "models")
+    if priors and out.resolve() == (REPO_ROOT / "models").resolve():
+        raise SpecError("build-models --priors: --out must not be models/ (its files carry the [CAL] values)")
+    for path in write_models(out, calibrated=not priors):
         console.print(f"wrote {path}")
 
 

@@ -227,11 +227,12 @@ def check_motion_file(trajectory, model_path: Path | str, source: Path | str = "
         if joints[joint] == "slide" and storage.in_degrees:
             raise DataError(f"{storage.path}: column {column!r}: slide joint {joint!r} in a file with "
                             f"inDegrees=yes (only all-rotational files are converted)")
+    user_held = "held_deg" in trajectory.model_fields_set      # the default names the rocking links' joints
     for joint in trajectory.held_deg:
         if joint in mapping:
             raise SpecError(f"{source}: field 'trajectory.held_deg': joint {joint!r} is also in the "
                             f"motion file {storage.path.name}")
-        if joint not in joints:
+        if joint not in joints and user_held:
             raise SpecError(f"{source}: field 'trajectory.held_deg': the model has no joint {joint!r}")
 
 

@@ -20,10 +20,15 @@ MUJOCO_IMPORTED_EARLIER = "mujoco" in sys.modules  # then MUJOCO_GL set below co
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
-import mujoco  # noqa: E402  (after MUJOCO_GL is chosen)
-import numpy as np  # noqa: E402
-
 from fingerexo_cli.errors import DataError, FingerexoError, ModelError  # noqa: E402
+
+try:
+    import mujoco  # noqa: E402  (after MUJOCO_GL is chosen)
+except Exception as exc:   # e.g. MUJOCO_GL=osmesa without libosmesa6: PyOpenGL fails inside mujoco's import
+    raise FingerexoError(f"cannot create the renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: "
+                         f"{' '.join(str(exc).split()) or type(exc).__name__}); offscreen rendering needs "
+                         "MUJOCO_GL=osmesa (apt-get install libosmesa6) or MUJOCO_GL=egl") from None
+import numpy as np  # noqa: E402
 from fingerexo_cli.model.build import load_model, one_line  # noqa: E402
 
 STILL_POSE_DEG = {"mcp": 30.0, "pip": 40.0, "dip": 25.0}

@@ -78,8 +78,9 @@ def heatmap(table: pd.DataFrame, metric: str, out: Path) -> Path:
 def chosen_design_panels(table: pd.DataFrame, out: Path) -> Path:
     """Fig 14: the three metrics over k3 x k4 for a single (k1, k2)."""
     k3s, k4s = sorted(table["k3"].unique()), sorted(table["k4"].unique())
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, (metric, (label, unit, _)) in zip(axes, HEATMAP_METRICS.items()):
+    metrics = {m: v for m, v in HEATMAP_METRICS.items() if m in table.columns}
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.4 * len(metrics), 3.6), squeeze=False)
+    for ax, (metric, (label, unit, _)) in zip(axes[0], metrics.items()):
         grid = np.full((len(k4s), len(k3s)), np.nan)
         for _, r in table.iterrows():
             if r["status"] == "ok":
@@ -93,6 +94,7 @@ def chosen_design_panels(table: pd.DataFrame, out: Path) -> Path:
     k1, k2 = table["k1"].iloc[0], table["k2"].iloc[0]
     fig.suptitle(f"k1 = {k1:g}, k2 = {k2:g} N/m; blank: infeasible", fontsize=10)
     fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
@@ -160,7 +162,8 @@ def plot_results(folder: Path, cases: list[str] | None = None, out: Path | None 
             written.append(chosen_design_panels(table, out / "fig14_chosen_k1_k2.png"))
         else:
             for metric, (_, _, name) in HEATMAP_METRICS.items():
-                written.append(heatmap(table, metric, out / name))
+                if metric in table.columns:      # a model without exoskeleton joints has no Eq. 5 metric
+                    written.append(heatmap(table, metric, out / name))
     series_path = folder / "series.h5"
     if series_path.is_file():
         groups = _groups(series_path)

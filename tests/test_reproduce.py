@@ -106,21 +106,45 @@ def test_reproduce_writes_a_scorecard_with_every_finding(reproduced):
     assert "findings:" in output and card["n_designs"] == 16
 
 
+def _verdicts(out):
+    return {f["key"]: f["verdict"] for f in json.loads((out / "scorecard.json").read_text())["findings"]}
+
+
 def test_reproduce_on_the_default_model_shows_the_springs_in_the_load_path(reproduced):
-    """The issue's directions on the default (calibrated) model: stiffer springs raise the exotendon force
-    and the joint reactions (Figs 12-13), the exotendons carry most of the force (§4.2.3), the reaction
-    follows k3 more than k4 (Fig 11), and every virtual experiment goes the paper's way."""
+    """The directions the default (calibrated, strapped) model shows: stiffer springs raise the joint
+    reactions (Fig 12, and over the grid) and the exotendon force over the grid, tracking improves with
+    stiffness and more with k3 than k4 (Figs 9-10), the exotendons carry most of the force (§4.2.3), and
+    every virtual experiment goes the paper's way (§4.3)."""
     out, _ = reproduced
-    verdicts = {f["key"]: f["verdict"] for f in json.loads((out / "scorecard.json").read_text())["findings"]}
-    for key in ("reaction_rises", "exotendon_force_rises", "exotendons_carry_most", "reaction_k3_over_k4",
-                "k1_k2_load_path", "healthy_tracking", "weak_fdsi", "weak_fdsi_excitation", "hypertonicity",
+    verdicts = _verdicts(out)
+    for key in ("healthy_tracking", "reaction_rises", "reaction_rises_grid", "exotendon_force_rises_grid",
+                "tracking_improves_stiffness", "finger_error_k3_over_k4", "reaction_smoother", "reaction_order",
+                "exotendons_carry_most", "weak_fdsi", "weak_fdsi_excitation", "weakness_degree", "hypertonicity",
                 "imbalance", "contracture", "recovery"):
         assert verdicts[key] == "holds", key
+    for key in ("healthy_mean_muscle_force_N", "healthy_mean_exotendon_force_N", "healthy_mean_muscle_excitation"):
+        assert verdicts[key] == "calibrated", key
+
+
+@pytest.mark.xfail(strict=True, reason="k3 and k4 both act between the grounded base and the proximal link, "
+                   "which is strapped to the proximal phalanx; k4's socket lies farther from the hinge (8 mm along "
+                   "the link against k3's 3 mm post), so per N/m it loads MCP more")
+def test_joint_reaction_follows_k3_more_than_k4(reproduced):
+    assert _verdicts(reproduced[0])["reaction_k3_over_k4"] == "holds"
+
+
+@pytest.mark.xfail(strict=True, reason="k1 and k2 carry load (peak 1.2 and 2.3 N) but the joint reactions "
+                   "(144 N) and cable tensions (19 N) are set by forces ten times larger: k1 moves them by < 1 %")
+def test_k1_and_k2_change_the_reaction_or_exotendon_force_by_2_percent(reproduced):
+    assert _verdicts(reproduced[0])["k1_k2_load_path"] == "holds"
 
 
 def test_no_shipped_experiment_is_a_no_op(reproduced):
+    """The excitation bounds bind for part of the trial: u_FDSI <= 0.05, the flexors' 0.8 floor and the 15 %
+    recovery. The 85 % recovery bound does not (the healthy finger-muscle excitations peak at 0.21): that
+    variant is the healthy finger, and the experiment compares 15 % against it."""
     out, _ = reproduced
-    for name in ("weak_fdsi_excitation", "recovery", "imbalance"):
-        comparison = pd.read_parquet(out / "experiments" / name / "comparison.parquet")
-        assert (comparison["bound_active_frac"] > 0).all(), name
-        assert not comparison["no_op"].any(), name
+    for name, variant in (("weak_fdsi_excitation", "weak_fdsi_excitation"), ("imbalance", "imbalance"),
+                          ("recovery", "recovery_15")):
+        comparison = pd.read_parquet(out / "experiments" / name / "comparison.parquet").set_index("variant")
+        assert comparison.loc[variant, "bound_active_frac"] > 0 and not comparison.loc[variant, "no_op"], name

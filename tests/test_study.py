@@ -66,7 +66,7 @@ def test_serial_run_writes_rows_series_and_manifest(eight):
     with h5py.File(out / "series.h5") as f:
         assert sorted(f) == sorted(rows["case_id"])
         group = f[rows["case_id"][0]]
-        assert group["time_s"].shape == (4,) and group["q_rad"].shape == (4, 6)     # 40 samples, every 10th
+        assert group["time_s"].shape == (4,) and group["q_rad"].shape == (4, 3)     # 40 samples, every 10th; MCP, PIP, DIP
         assert json.loads(group["force_N"].attrs["columns"])[0] == "FDSI"
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["n_cases"] == 8 and manifest["complete"] and manifest["spec"]["series"] == "decimated"

@@ -75,22 +75,21 @@ def test_stiffer_springs_carry_more_force(stiffness_pair):
         assert high[f"peak_spring_force_N_{k}"] > low[f"peak_spring_force_N_{k}"], k
 
 
-@pytest.mark.xfail(strict=True, reason="the paper's high design (k1 = 800 N/m at DIP) loses DIP tracking at "
-                   "~3.2 s with the 10 ms CMC interval (it runs at 5 ms): a stiff DIP spring against a softer "
-                   "PIP one, the infeasibility the paper's k1 <= k2 <= k3 <= k4 rule describes")
-def test_the_papers_high_stiffness_design_is_feasible(stiffness_pair):
+def test_high_stiffness_raises_the_joint_reactions_and_improves_tracking(stiffness_pair):
+    """Figs 10 and 12: both designs run to the end; the stiffer springs' forces reach the phalanges
+    through the links (joint reaction metric 143.7 -> 147.0 N) and tracking improves (1.71 -> 1.46 deg)."""
     low, high = stiffness_pair
-    assert low["status"] == "ok"
-    assert high["status"] == "ok", high["reason"]
-
-
-def test_high_stiffness_raises_joint_reactions_at_a_shorter_control_interval():
-    """Figs 12-13 on both designs run to the end (5 ms CMC interval): the stiffer springs' forces reach
-    the phalanges through the links, so the joint reaction metric rises."""
-    low = _trial("low_stiffness.yaml", ["cmc.interval_s=0.005"])
-    high = _trial("high_stiffness.yaml", ["cmc.interval_s=0.005"])
     assert low["status"] == high["status"] == "ok", (low["reason"], high["reason"])
     assert high["joint_reaction_N"] > low["joint_reaction_N"]
+    assert high["finger_angle_error_deg"] < low["finger_angle_error_deg"]
+
+
+@pytest.mark.xfail(strict=True, reason="Fig 13 departs: 19.01 -> 18.91 N (-0.5 %). The dorsal springs, stretched "
+                   "by flexion, pull towards extension as TE does: the high design raises k1 and k2 most (x3.2, x3.3), "
+                   "which take over part of TE's work more than k3 and k4 add to TFD/TFP's")
+def test_high_stiffness_raises_the_exotendon_force(stiffness_pair):
+    low, high = stiffness_pair
+    assert high["mean_exotendon_force_N"] > low["mean_exotendon_force_N"]
 
 
 def test_zero_misalignment_removes_spring_forces_and_their_trends():

@@ -31,16 +31,23 @@ FIT_SEEDS = (11, 12)
 HELDOUT_SEED = 13
 
 
+def rig_model() -> mujoco.MjModel:
+    """The virtual rig the matrix is sized for: the rocking topology at its prior design values
+    (``anatomy.Design`` before calibration), whose finger 1-2 N cable tensions move through its range and
+    whose links rock on strap hinges (interface compliance). The calibrated default model is 10x more
+    loaded; the matrix's magnitudes and inputs are not sized for it (README, "Discrepancy workflow")."""
+    from fingerexo_cli.model import anatomy
+    from fingerexo_cli.model.generate import exo_model_text
+
+    return mujoco.MjModel.from_xml_string(exo_model_text(anatomy.Design(topology="rocking")))
+
+
 @dataclass(frozen=True)
 class MatrixCase:
-    """One effect of the matrix. ``model``: the shipped model file it is hidden in (the default
-    ``finger_exo.xml``, or the rocking topology where the effect needs the links' strap hinges)."""
-
     name: str
     location: str
     small: dict[str, float]
     large: dict[str, float]
-    model: str = "finger_exo.xml"
 
     def instance(self, magnitude: str) -> EffectInstance:
         return EffectInstance(self.name, self.location, dict(self.small if magnitude == "small" else self.large))
@@ -53,8 +60,7 @@ CASES = (
     MatrixCase("coulomb_friction", "dip", {"f_Nm": 6e-4}, {"f_Nm": 1.5e-3}),
     MatrixCase("tendon_friction", "TFP", {"mu": 0.1}, {"mu": 0.3}),
     MatrixCase("actuator_inertia", "mcp", {"inertia_kgm2": 5e-5}, {"inertia_kgm2": 1.5e-4}),
-    MatrixCase("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.01}, {"k_Nm_per_rad": 0.03},
-               model="finger_exo_rocking.xml"),
+    MatrixCase("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.01}, {"k_Nm_per_rad": 0.03}),
     MatrixCase("joint_offset", "pip", {"delta_rad": 0.05}, {"delta_rad": 0.15}),
     MatrixCase("segment_mass", "midph", {"scale": 2.0}, {"scale": 4.0}),
     MatrixCase("sensor_offset", "mcp", {"offset_rad": 0.03}, {"offset_rad": 0.08}),

@@ -13,6 +13,8 @@ sensors' offsets. The loop is NumPy on small arrays: ~20 us per 1 ms physics ste
 
 from __future__ import annotations
 
+import contextlib
+
 from dataclasses import dataclass
 
 import mujoco
@@ -36,10 +38,29 @@ class Replay:
         return {j: float(np.sqrt(np.mean(r**2))) for j, r in self.residual(trial).items()}
 
 
+@contextlib.contextmanager
+def cables_as_measured(model: mujoco.MjModel, exotendons: list[str]):
+    """The exotendon actuators off, passive (pretension) force included, while a measured cable tension
+    is applied: the tension sensor reads the whole cable tension."""
+    names = {model.actuator(i).name for i in range(model.nu)}
+    ids = [model.actuator(e).id for e in exotendons if e in names]
+    saved = model.actuator_biastype[ids].copy()
+    model.actuator_biastype[ids] = int(mujoco.mjtBias.mjBIAS_NONE)
+    try:
+        yield
+    finally:
+        model.actuator_biastype[ids] = saved
+
+
 def replay(model: mujoco.MjModel | Plan, trial: MeasuredTrial, exotendons: list[str],
            outputs: list[str] | None = None) -> Replay:
     """Simulate ``model`` (a nominal MjModel or a :class:`Plan` of effects on one) under ``trial``'s inputs."""
     plan = model if isinstance(model, Plan) else Plan(model=model, exotendons=list(exotendons))
+    with cables_as_measured(plan.model, exotendons):
+        return _replay(plan, trial, exotendons, outputs)
+
+
+def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: list[str] | None) -> Replay:
     m = plan.model
     data = mujoco.MjData(m)
     joints = outputs or [m.joint(i).name for i in range(m.njnt)]

@@ -25,6 +25,7 @@ from scipy.signal import savgol_filter
 
 from fingerexo_cli.diagnose.effects import LIBRARY, Effect, EffectInstance
 from fingerexo_cli.diagnose.measured import MeasuredTrial
+from fingerexo_cli.diagnose.replay import cables_as_measured
 
 LIMIT_MARGIN_RAD = np.deg2rad(4.0)
 SMOOTHING_WINDOW_S = 0.15          # Savitzky-Golay window for low sensor noise ...
@@ -63,7 +64,12 @@ class ScreenContext:
         tjac = np.zeros((n, len(self.exotendons), model.nv))
         tendon = [model.actuator_trnid[model.actuator(e).id, 0] for e in self.exotendons]
         muscles = {name: model.actuator(name).id for name in self.excitation}
-        for s in range(n):
+        with cables_as_measured(model, self.exotendons):
+            self._fill(model, data, qpos, muscles, tendon, jac_all, tjac, force)
+        return force, tjac
+
+    def _fill(self, model, data, qpos, muscles, tendon, jac_all, tjac, force) -> None:
+        for s in range(len(qpos)):
             data.qpos[:] = qpos[s]
             data.qvel[:] = self.qvel[s]
             data.qacc[:] = self.qacc[s]
@@ -75,7 +81,6 @@ class ScreenContext:
             mujoco.mju_sparse2dense(jac_all, data.ten_J, model.ten_J_rownnz, model.ten_J_rowadr, model.ten_J_colind)
             tjac[s] = jac_all[tendon]
             force[s] = data.qfrc_inverse - data.qfrc_actuator + self.tension[s] @ tjac[s]
-        return force, tjac
 
     def prepare(self) -> "ScreenContext":
         self.residual, self.tendon_jac = self._forces(self.model)

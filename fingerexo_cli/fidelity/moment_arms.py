@@ -13,8 +13,8 @@ A sweep moves one joint over its range with every other joint at its reference (
 as in the facts sheet's tables (facts §3.2-3.3).
 
 "Muscles" are the actuators whose transmission is a tendon: the four Hill muscles (``kind`` =
-``muscle``: MuJoCo muscle bias, i.e. with passive force) and the exotendons TFD/TFP/TE (``kind`` =
-``exotendon``: muscle-like gain but no passive force).
+``muscle``) and the exotendons TFD/TFP/TE (``kind`` = ``exotendon``, by name: musculotendon units of
+the device, with or without passive pretension).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from fingerexo_cli.errors import ModelError
+from fingerexo_cli.model.anatomy import EXOTENDON_SIDE
 from fingerexo_cli.model.build import load_model, one_line  # noqa: F401  (used by the fidelity modules)
 
 DEFAULT_STEP_DEG = 5.0
@@ -85,6 +86,9 @@ def spanned_joints(model: mujoco.MjModel, tendon_id: int) -> tuple[str, ...]:
     return tuple(model.joint(j).name for j in sorted(ids, key=lambda j: int(model.jnt_dofadr[j])))
 
 
+EXOTENDON_NAMES = tuple(EXOTENDON_SIDE)
+
+
 def tendon_actuators(model: mujoco.MjModel) -> list[TendonActuator]:
     """Every actuator with a tendon transmission, in actuator order."""
     out = []
@@ -92,7 +96,8 @@ def tendon_actuators(model: mujoco.MjModel) -> list[TendonActuator]:
         if int(model.actuator_trntype[i]) != int(mujoco.mjtTrn.mjTRN_TENDON):
             continue
         tendon_id = int(model.actuator_trnid[i, 0])
-        kind = "muscle" if int(model.actuator_biastype[i]) == int(mujoco.mjtBias.mjBIAS_MUSCLE) else "exotendon"
+        name = model.actuator(i).name
+        kind = "exotendon" if name in EXOTENDON_NAMES else "muscle"
         out.append(TendonActuator(model.actuator(i).name, model.tendon(tendon_id).name, tendon_id, kind,
                                   spanned_joints(model, tendon_id)))
     return out

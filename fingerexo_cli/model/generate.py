@@ -562,23 +562,23 @@ def model_file_name(topology: str) -> str:
     return "finger_exo.xml" if topology == A.DEFAULT_TOPOLOGY else f"finger_exo_{topology}.xml"
 
 
-def model_texts() -> dict[str, str]:
+def model_texts(calibrated: bool = True) -> dict[str, str]:
     """Every shipped model: the finger alone, and finger + exoskeleton for each topology, each with its
-    [CAL] values (``anatomy.design_for``)."""
+    [CAL] values (``anatomy.design_for``; ``calibrated=False``: the priors)."""
     geo = finger_geometry()
-    default = A.design_for(A.DEFAULT_TOPOLOGY)
+    default = A.design_for(A.DEFAULT_TOPOLOGY, calibrated)
     fitted = fit_model_values(geo, default)
     fit_mcp_springref(geo, fitted, default)
     texts = {"finger.xml": _mjcf(geo, fitted, False, default)}
     for topology in A.TOPOLOGIES:
-        texts[model_file_name(topology)] = exo_model_text(A.design_for(topology))
+        texts[model_file_name(topology)] = exo_model_text(A.design_for(topology, calibrated))
     return texts
 
 
-def write_models(folder: Path) -> list[Path]:
+def write_models(folder: Path, calibrated: bool = True) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, text in model_texts().items():
+    for name, text in model_texts(calibrated).items():
         path = folder / name
         path.write_text(text)
         written.append(path)

@@ -10,30 +10,27 @@ import pytest
 
 from fingerexo_cli.diagnose.effects import EffectInstance
 from fingerexo_cli.diagnose.identify import diagnose
-from fingerexo_cli.diagnose.matrix import CASE_BY_NAME, CASES, CURVE_TOLERANCE, GAP_SHRINK, run_case
+from fingerexo_cli.diagnose.matrix import CASE_BY_NAME, CASES, CURVE_TOLERANCE, GAP_SHRINK, rig_model, run_case
 from fingerexo_cli.diagnose.measured import write_measured
 from fingerexo_cli.diagnose.synth import synthesize
+from fingerexo_cli.model.anatomy import Design
 from fingerexo_cli.model.build import load_model
+from fingerexo_cli.model.generate import exo_model_text
 from tests.conftest import MODELS
 
 EXO = ["TFD", "TFP", "TE"]
-DURATION_S = 6.0
+DURATION_S = 4.0
 
 
 @pytest.fixture(scope="module")
 def model():
-    return load_model(MODELS / "finger_exo.xml")
-
-
-@pytest.fixture(scope="module")
-def models():
-    return {name: load_model(MODELS / name) for name in {c.model for c in CASES}}
+    return rig_model()
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_names_every_effect_fits_its_curve_and_closes_the_gap(models, case):
+def test_names_every_effect_fits_its_curve_and_closes_the_gap(model, case):
     hidden = case.instance("large")
-    r = run_case(models[case.model], EXO, [hidden], noise_deg=0.2, duration_s=DURATION_S)
+    r = run_case(model, EXO, [hidden], noise_deg=0.2, duration_s=DURATION_S)
     assert r["named_exactly"], f"hid {hidden}, named {r['named']}"
     error = r["curve_error"][f"{case.name}@{case.location}"]
     assert error <= CURVE_TOLERANCE, f"curve error {error:.3f}"
@@ -78,6 +75,16 @@ def test_effects_the_data_cannot_tell_apart_are_reported_as_such(model):
     assert d.runner_up is not None and not d.distinguishable, d.runner_up
 
 
+def test_names_a_hidden_damping_on_the_calibrated_default_model():
+    """The workflow on the default (calibrated, strapped) model: the synthetic inputs about its own holding
+    tensions, a 3e-3 N m s/rad MCP damping hidden, 0.2 deg noise: named, and the gap closes."""
+    default = load_model(MODELS / "finger_exo.xml")
+    case = CASE_BY_NAME["joint_damping"]
+    r = run_case(default, EXO, [case.instance("large")], noise_deg=0.2, duration_s=DURATION_S)
+    assert r["named_right"], r["named"]
+    assert r["gap_shrink"] >= GAP_SHRINK
+
+
 def test_diagnose_command_writes_report_model_and_plot(model, tmp_path):
     """The CLI end to end on files: report.json keys, an augmented model that loads and carries the
     effect, and the gap shrinks."""
@@ -91,7 +98,9 @@ def test_diagnose_command_writes_report_model_and_plot(model, tmp_path):
         trial = synthesize(model, EXO, 5.0, noise_deg=0.2, seed=seed, effects=hidden)
         paths.append(write_measured(tmp_path / f"trial{seed}.csv", trial))
     out = tmp_path / "diag"
-    result = CliRunner().invoke(app, ["diagnose", "--model", str(MODELS / "finger_exo.xml"), "--measured", str(paths[0]),
+    rig = tmp_path / "rig.xml"
+    rig.write_text(exo_model_text(Design(topology="rocking")))
+    result = CliRunner().invoke(app, ["diagnose", "--model", str(rig), "--measured", str(paths[0]),
                                       "--measured", str(paths[1]), "--holdout", str(paths[2]), "--out", str(out)])
     assert result.exit_code == 0, result.output
     report = json.loads((out / "report.json").read_text())
@@ -126,11 +135,14 @@ def test_synth_command_hides_effects_and_writes_the_noise_free_truth(model, tmp_
     from fingerexo_cli.diagnose.measured import read_measured
 
     runner = CliRunner()
-    args = ["synth", "--effect", "sensor_offset", "--location", "mcp", "--param", "offset_rad=0.05",
+    rig = tmp_path / "rig.xml"
+    rig.write_text(exo_model_text(Design(topology="rocking")))
+    args = ["synth", "--model", str(rig), "--effect", "sensor_offset", "--location", "mcp", "--param", "offset_rad=0.05",
             "--effect", "cable_slack", "--location", "TE", "--param", "cable_slack.slack_N=0.3",
             "--seed", "7", "--duration-s", "2"]
     assert runner.invoke(app, args + ["--out", str(tmp_path / "hidden.csv")]).exit_code == 0
-    assert runner.invoke(app, ["synth", "--seed", "7", "--duration-s", "2", "--out", str(tmp_path / "plain.csv")]).exit_code == 0
+    assert runner.invoke(app, ["synth", "--model", str(rig), "--seed", "7", "--duration-s", "2",
+                               "--out", str(tmp_path / "plain.csv")]).exit_code == 0
     hidden = read_measured(tmp_path / "hidden.csv", model, EXO)
     plain = read_measured(tmp_path / "plain.csv", model, EXO)
     np.testing.assert_array_equal(hidden.tension_N["TE"], plain.tension_N["TE"])       # same inputs (seed)

@@ -145,3 +145,40 @@ def test_calibration_table_values_are_inside_the_physical_bounds():
         for name, value in entry["values"].items():
             lo, hi, _ = A.DESIGN_BOUNDS[name]
             assert lo <= value <= hi, (topology, name)
+
+
+def test_the_shipped_default_reproduces_its_recorded_calibration(healthy_result):
+    """The healthy trial on models/finger_exo.xml gives the metrics the calibration recorded for its
+    best design (the [CAL] values are applied exactly; the CMC is deterministic)."""
+    recorded = json.loads(A.CALIBRATION_FILE.read_text())["topologies"][A.DEFAULT_TOPOLOGY]["metrics"]
+    for name in ("mean_muscle_force_N", "mean_exotendon_force_N", "mean_muscle_excitation", "rms_deg_dip"):
+        assert healthy_result.metrics[name] == pytest.approx(recorded[name], rel=1e-3), name
+
+
+def test_calibration_is_reproducible_and_records_its_best_feasible_design(tmp_path):
+    """The same calibration file run twice gives the same evaluations; --apply-style recording writes the
+    best feasible design with its metrics into a [CAL] table."""
+    import pandas as pd
+    import yaml
+
+    from fingerexo_cli.model.calibration import record
+    from fingerexo_cli.optimize import run_optimization
+    from tests.conftest import CONFIGS
+
+    config = tmp_path / "calibrate.yaml"
+    config.write_text(yaml.safe_dump({
+        "trial": str(CONFIGS / "healthy.yaml"), "overrides": ["trajectory.duration_s=0.3"],
+        "variables": {"design.exotendon_f0_N": {"low": 40, "high": 120}, "design.pulley_scale": {"low": 0.8, "high": 1.2}},
+        "objective": {"targets": {"mean_exotendon_force_N": {"value": 15.0}, "mean_muscle_excitation": {"value": 0.05}}},
+        "constraints": [{"metric": "reserve_ratio", "max": 0.1}], "n_trials": 4, "n_startup_trials": 2, "seed": 3}))
+    runs = [run_optimization(config, tmp_path / f"run{k}", workers=1, executor="serial", progress=False)
+            for k in (0, 1)]
+    a, b = (pd.read_parquet(r.out_dir / "metrics.parquet") for r in runs)
+    columns = ["design.exotendon_f0_N", "design.pulley_scale", "objective", "mean_exotendon_force_N"]
+    pd.testing.assert_frame_equal(a[columns], b[columns])
+    table = tmp_path / "calibration.json"
+    entry = record(runs[0].out_dir, "strapped", "calibrate.yaml", table_path=table)
+    best = a[a["feasible"]].sort_values("score").iloc[0]
+    assert entry["values"]["exotendon_f0_N"] == pytest.approx(best["design.exotendon_f0_N"])
+    assert entry["metrics"]["mean_exotendon_force_N"] == pytest.approx(best["mean_exotendon_force_N"])
+    assert json.loads(table.read_text())["topologies"]["strapped"]["n_evaluations"] == 4
