@@ -1,18 +1,20 @@
-# Morris screening of the healthy trial's metrics to the model's assumed values (README "Sensitivity to
-# the assumed parameters"): 4 trajectories x (6 + 1) = 28 evaluations of 2 s trials.
+# Morris screening of the healthy trial's metrics to the model's assumed and calibrated values (README
+# "Sensitivity to the assumed parameters"): 4 trajectories x (8 + 1) = 36 evaluations of 2 s trials.
 #   fingerexo sensitivity configs/sensitivity.yaml
-# muscles.FDSI.f0_scale stands in for the choice of force set: MoBL-ARMS maximum isometric forces are
-# about 2.6 x Holzbaur's, a larger spread than the range screened here.
+# design.* values regenerate the model from its tables (anatomy.Design); their ranges bracket the [CAL]
+# values inside the physical bounds.
 trial: healthy.yaml
 overrides: [trajectory.duration_s=2]
 parameters:
   joints.pip.stiffness_scale: {low: 0.5, high: 2}
   joints.dip.stiffness_scale: {low: 0.5, high: 2}
-  joints.pip.damping_scale: {low: 0.5, high: 2}
-  joints.dip.damping_scale: {low: 0.5, high: 2}
-  misalignment_mm: {low: 2, high: 8}
-  muscles.FDSI.f0_scale: {low: 0.5, high: 1.5}
-metrics: [finger_angle_error_deg, joint_reaction_N, exo_angle_metric_deg, mean_force_N_FDSI, mean_force_N_TE]
+  misalignment_mm: {low: 2, high: 10}
+  design.spring_post_mm: {low: 3, high: 9}
+  design.exotendon_fpmax: {low: 0.0, high: 0.3}
+  design.muscle_f0_scale: {low: 1.5, high: 2.65}
+  design.wrist_flexion_deg: {low: -20, high: 30}
+  design.tendon_slack_blend: {low: 0.5, high: 1.0}
+metrics: [finger_angle_error_deg, joint_reaction_N, mean_muscle_force_N, mean_exotendon_force_N, mean_muscle_excitation]
 trajectories: 4
 levels: 4
 seed: 0
