@@ -182,3 +182,18 @@ def test_calibration_is_reproducible_and_records_its_best_feasible_design(tmp_pa
     assert entry["values"]["exotendon_f0_N"] == pytest.approx(best["design.exotendon_f0_N"])
     assert entry["metrics"]["mean_exotendon_force_N"] == pytest.approx(best["mean_exotendon_force_N"])
     assert json.loads(table.read_text())["topologies"]["strapped"]["n_evaluations"] == 4
+
+
+def test_springs_rest_where_the_design_puts_them():
+    """spring_rest_flexion = 0.5: every spring is at its rest length in half the paper's flexed pose
+    (MCP 30, PIP 37.5, DIP 25 deg), stretched in the full pose and compressed with the finger straight."""
+    built = build_model(TrialSpec(design={"spring_rest_flexion": 0.5}))
+    half = {j: 0.5 * a for j, a in A.FLEXED_POSE_DEG.items()}
+    for pose, sign in ((half, 0), (A.FLEXED_POSE_DEG, 1), ({}, -1)):
+        d = _pose(built, pose)
+        for name, t in built.spring_tendon_ids.items():
+            stretch = d.ten_length[t] - built.model.tendon_lengthspring[t, 0]
+            if sign == 0:
+                assert abs(stretch) < 1e-6, name
+            else:
+                assert sign * stretch > 1e-4, (name, pose)
