@@ -134,7 +134,7 @@ def test_joint_reaction_follows_k3_more_than_k4(reproduced):
 
 
 @pytest.mark.xfail(strict=True, reason="k1 and k2 carry load (peak 1.2 and 2.3 N) but the joint reactions "
-                   "(144 N) and cable tensions (19 N) are set by forces ten times larger: k1 moves them by < 1 %")
+                   "(72 N) and cable tensions (19 N) are set by forces ten times larger: k1 moves them by < 1 %")
 def test_k1_and_k2_change_the_reaction_or_exotendon_force_by_2_percent(reproduced):
     assert _verdicts(reproduced[0])["k1_k2_load_path"] == "holds"
 

@@ -77,7 +77,7 @@ def test_stiffer_springs_carry_more_force(stiffness_pair):
 
 def test_high_stiffness_raises_the_joint_reactions_and_improves_tracking(stiffness_pair):
     """Figs 10 and 12: both designs run to the end; the stiffer springs' forces reach the phalanges
-    through the links (joint reaction metric 143.7 -> 147.0 N) and tracking improves (1.71 -> 1.46 deg)."""
+    through the links (joint reaction metric 71.8 -> 73.5 N) and tracking improves (1.71 -> 1.46 deg)."""
     low, high = stiffness_pair
     assert low["status"] == high["status"] == "ok", (low["reason"], high["reason"])
     assert high["joint_reaction_N"] > low["joint_reaction_N"]

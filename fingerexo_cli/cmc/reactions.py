@@ -1,14 +1,16 @@
 """Quantities recomputed from a trajectory's states (outside the timed CMC loop).
 
-Joint reaction forces (Eq. 6): MuJoCo applies tendon tensions as generalised forces, so its
-``cfrc_int`` (the force from the parent on a body's subtree, from ``mj_rnePostConstraint``) holds only
-the inertial and gravitational part. A musculotendon or spring pulls each body it passes with the
-tension along its adjacent path segments; summed over a joint's distal subtree these are the forces
-that load the joint, as in OpenSim's JointReaction analysis:
-
-    F_joint = cfrc_int[body] (force part) - sum over bodies of the subtree of the tendon forces on them
+Joint reaction forces (Eq. 6): the force the parent exerts on a joint's distal subtree, MuJoCo's
+``cfrc_int`` (force part, world frame, from ``mj_rnePostConstraint``). In MuJoCo 4 it already holds the
+tendons' pull on the bodies they pass (muscles, exotendons and the springs k1-k4), besides inertia and
+gravity: at the same accelerations, 89 N of FDPI tension changes the distal phalanx's ``cfrc_int`` by
+89 N, and in a static pose each joint's ``cfrc_int`` equals the weight distal to it minus the pull of the
+springs on that subtree computed by hand from their sites (``tests/cmc/test_reactions.py``). (An earlier
+version subtracted the tendon forces on the subtree again, counting every tendon twice.)
 
 Tendon tension: -(actuator force x gear) for actuated tendons, k (L - L_rest) for springs.
+:class:`TendonForces` gives each tension's Cartesian pull on the bodies along its path (used to check the
+above, and by the tests).
 """
 
 from __future__ import annotations
@@ -86,13 +88,6 @@ def replay(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dict[str, 
     data = mujoco.MjData(m)
     tendon_forces = TendonForces(m)
     body_ids = [int(m.jnt_bodyid[m.joint(j).id]) for j in joints]
-    subtree = np.zeros((len(body_ids), m.nbody), dtype=bool)
-    for k, root in enumerate(body_ids):
-        for b in range(m.nbody):
-            node = b
-            while node > 0 and node != root:
-                node = m.body_parentid[node]
-            subtree[k, b] = node == root
     n = traj.n
     reaction = np.zeros((n, len(joints), 3))
     tension = np.zeros((n, m.ntendon))
@@ -108,7 +103,6 @@ def replay(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dict[str, 
         tension[k] = tendon_forces.tensions(data)
         length[k] = data.ten_length
         velocity[k] = data.ten_velocity
-        body_force = tendon_forces.body_forces(data, tension[k])
-        reaction[k] = data.cfrc_int[body_ids, 3:6] - subtree @ body_force
+        reaction[k] = data.cfrc_int[body_ids, 3:6]
     return {"joint_reaction_N": reaction, "tendon_tension_N": tension, "tendon_length_m": length,
             "tendon_velocity_m_s": velocity}

@@ -19,7 +19,7 @@ from fingerexo_cli.model import anatomy
 
 RECORDED_METRICS = ("mean_muscle_force_N", "mean_exotendon_force_N", "mean_muscle_excitation",
                     "mean_exotendon_excitation", "rms_deg_mcp", "rms_deg_pip", "rms_deg_dip", "reserve_ratio",
-                    "finger_angle_error_deg", "joint_reaction_N", "exo_angle_metric_deg")
+                    "finger_angle_error_deg", "exo_angle_metric_deg")
 DESIGN_PREFIX = "design."
 
 
