@@ -29,3 +29,19 @@ def test_unknown_pathology_or_parameter_is_a_spec_error():
         apply_pathologies({}, [{"name": "weakness"}], source="study.yaml")
     with pytest.raises(SpecError, match="pathology.0"):
         apply_pathologies({}, [{"name": "contracture", "strength": 2}], source="study.yaml")
+
+
+def test_excitation_bounds_only_narrow():
+    """A pathology's bound is intersected with the trial's: u <= 0.05 on a trial that already caps FDSI
+    at 0.03 keeps 0.03; a floor of 0.8 on one that already floors at 0.9 keeps 0.9; on [0, 1] each sets its
+    own value."""
+    from fingerexo_cli.pathology import apply_pathologies
+
+    trial = {"excitation_bounds": {"FDSI": [0.0, 0.03], "FDPI": [0.9, 1.0]}}
+    capped = apply_pathologies(trial, [{"name": "weak_muscle_excitation", "muscle": "FDSI", "max": 0.05}], "t").trial
+    assert capped["excitation_bounds"]["FDSI"] == [0.0, 0.03]
+    floored = apply_pathologies(trial, [{"name": "imbalance", "min": 0.8, "max": 1.0, "muscles": ["FDPI"]}], "t").trial
+    assert floored["excitation_bounds"]["FDPI"] == [0.9, 1.0]
+    fresh = apply_pathologies({}, [{"name": "weak_muscle_excitation", "muscle": "FDSI", "max": 0.05},
+                                   {"name": "imbalance", "min": 0.8, "max": 1.0, "muscles": ["FDPI"]}], "t").trial
+    assert fresh["excitation_bounds"] == {"FDSI": [0.0, 0.05], "FDPI": [0.8, 1.0]}
