@@ -246,3 +246,22 @@ def test_resume_of_a_finished_study_runs_nothing(eight, tmp_path):
     assert again.exit_code == 0 and "8 skipped" in again.output, again.output
     same_metrics(table(out), reference)
     assert len(table(out)) == 8 and not (out / "series.h5").exists()
+
+
+def test_resume_runs_again_exactly_the_cases_whose_series_went_missing(eight, tmp_path):
+    """A finished study with series; two groups deleted from series.h5: --resume runs those two cases
+    and only those, and the folder ends with every case's row and series once."""
+    study, _, reference = eight
+    out = tmp_path / "out"
+    run_study(study, out, executor="serial", series="decimated", progress=False)
+    with h5py.File(out / "series.h5", "a") as f:
+        groups = sorted(f.keys())
+        lost = groups[:2]
+        for name in lost:
+            del f[name]
+    summary = run_study(study, out, executor="serial", series="decimated", resume=True, progress=False)
+    assert summary.n_run == 2 and summary.n_skipped == 6
+    same_metrics(table(out).sort_values("case_id").reset_index(drop=True),
+                 reference.sort_values("case_id").reset_index(drop=True))
+    with h5py.File(out / "series.h5") as f:
+        assert sorted(f.keys()) == groups
