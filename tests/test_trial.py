@@ -25,7 +25,11 @@ def test_healthy_trial_tracks_within_bounds(healthy_result):
     device = sum(m[f"mean_force_N_{n}"] for n in EXOTENDONS)
     muscles = sum(m[f"mean_force_N_{n}"] for n in MUSCLES)
     assert device > muscles, "the exotendons carry most of the force (paper §4.2.3)"
-    assert all(m[f"mean_force_N_{n}"] >= 0 for n in EXOTENDONS + MUSCLES)
+    # the metric is the time average of the positive tension the series holds (Eq. 7's f)
+    names = healthy_result.attrs["force_N"]
+    force = healthy_result.series["force_N"]
+    for n in EXOTENDONS + MUSCLES:
+        assert m[f"mean_force_N_{n}"] == pytest.approx(np.maximum(force[:, names.index(n)], 0.0).mean(), rel=1e-12), n
 
 
 def test_healthy_series_are_finite_and_consistent(healthy_result):
