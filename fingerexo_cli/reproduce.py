@@ -30,9 +30,9 @@ import pandas as pd
 
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.experiments import ExperimentResult, list_experiments, run_experiment
+from fingerexo_cli.runner import run_trial_to_folder
 from fingerexo_cli.spec.load import load_trial
-from fingerexo_cli.store import write_manifest, write_table
-from fingerexo_cli.trial import run_trial
+from fingerexo_cli.store import write_manifest
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 SLICE_STUDY = CONFIGS / "stiffness_slice.yaml"
@@ -357,13 +357,6 @@ def write_scorecard(out: Path, findings: list[Finding], extra: dict[str, Any]) -
     return [csv_path, json_path]
 
 
-def _trial_metrics(config: Path, overrides: list[str], out: Path) -> dict:
-    spec = load_trial(config, overrides)
-    result = run_trial(spec, source=str(config), want_series=False)
-    write_table(out / "metrics.parquet", [result.metrics])
-    return dict(result.metrics)
-
-
 def _study_file(out: Path, base: Path, model: Path | None) -> Path:
     """The stiffness study to run: the shipped file, or a copy pointing at another model (kept in ``out``)."""
     if model is None:
@@ -394,9 +387,9 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
         raise SpecError(f"--model {model}: model file not found")
     overrides = [f"model={model_path}"] if model_path is not None else []
     log("healthy, low and high stiffness trials")
-    healthy = _trial_metrics(CONFIGS / "healthy.yaml", overrides, out / "healthy")
-    low = _trial_metrics(CONFIGS / "low_stiffness.yaml", overrides, out / "low_stiffness")
-    high = _trial_metrics(CONFIGS / "high_stiffness.yaml", overrides, out / "high_stiffness")
+    healthy = run_trial_to_folder(CONFIGS / "healthy.yaml", overrides, out / "healthy")
+    low = run_trial_to_folder(CONFIGS / "low_stiffness.yaml", overrides, out / "low_stiffness")
+    high = run_trial_to_folder(CONFIGS / "high_stiffness.yaml", overrides, out / "high_stiffness")
     experiments = {}
     for name in list_experiments():
         log(f"experiment {name}")

@@ -165,7 +165,7 @@ def fit_fpmax() -> float:
 # --- Exoskeleton and the finger's unpublished values ------------------------------------------------
 # The paper (§3.1) gives the springs' stiffness (§4.2.4) but no geometry, masses, actuator sizes or PIP/DIP
 # passive values. Each is a field of :class:`Design` with its prior ([ASSUMED], the value before any
-# calibration) and physical bounds (``DESIGN_BOUNDS``). ``fingerexo optimize configs/calibrate_paper.yaml``
+# calibration) and physical bounds (``DESIGN_BOUNDS``). ``fingerexo calibrate configs/calibrate_paper.yaml``
 # fits the fields it lists to the paper's healthy-trial numbers only (§4.3: mean muscle force 8.28 N, mean
 # exotendon force 19.04 N, mean muscle excitation 0.05); its result is ``calibration_paper.json`` beside
 # this module ([CAL]), which the generator applies on top of the priors.

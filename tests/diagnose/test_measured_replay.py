@@ -75,3 +75,13 @@ def test_synth_command_writes_a_file_that_reads_back(tmp_path, model):
     trial = read_measured(out, model, EXO)
     assert len(trial.time_s) == 101 and set(trial.tension_N) == set(EXO)
     assert min(trial.tension_N["TE"]) >= 0
+
+
+def test_the_synthetic_inputs_reference_is_the_rigs_holding_tension():
+    """synth.HOLD_REF_N is what holding_tensions gives on the prior-design rig, so synthetic trials on the
+    rig keep the inputs the identification matrix was sized with."""
+    from fingerexo_cli.diagnose.matrix import rig_model
+    from fingerexo_cli.diagnose.synth import HOLD_REF_N, holding_tensions
+
+    held = holding_tensions(rig_model(), list(HOLD_REF_N))
+    np.testing.assert_allclose(held, list(HOLD_REF_N.values()), atol=0.006)
