@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -35,12 +36,30 @@ def _print_version(value: bool) -> None:
 
 
 @app.callback()
-def main(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+def root(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
                                       help="print the version and exit")) -> None:
     """Virtual prototyping of a hand exoskeleton: coupled finger-exoskeleton MuJoCo model + CMC."""
+    sys.unraisablehook = _deliver_swallowed_interrupt
+
+
+def _deliver_swallowed_interrupt(unraisable) -> None:
+    """A Ctrl-C that lands in a finaliser or weakref callback is printed and dropped by Python; deliver it
+    again to the main thread, so that every Ctrl-C stops the command."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and hasattr(signal, "setitimer"):
+        signal.signal(signal.SIGALRM, _raise_interrupt)
+        signal.setitimer(signal.ITIMER_REAL, 0.01)     # again in 10 ms, from wherever the program then is
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def clean_errors(fn):
+    """Input and output errors -> one line, exit 2; Ctrl-C -> one line, exit 130. Every file is written
+    whole (temp + rename) and output folders are unlocked on the way out, so an interrupted command leaves
+    the files it finished and none half-written."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
@@ -48,6 +67,11 @@ def clean_errors(fn):
         except FingerexoError as exc:
             err_console.print(f"error: {exc}", markup=False, highlight=False, soft_wrap=True)
             raise typer.Exit(code=2)
+        except KeyboardInterrupt:
+            command = fn.__name__.replace("_", "-")
+            err_console.print(f"interrupted: fingerexo {command} stopped; files it finished are kept, none is "
+                              "half-written", markup=False, highlight=False, soft_wrap=True)
+            raise typer.Exit(code=130)
     return wrapper
 
 
@@ -60,7 +84,7 @@ def _summary_table(metrics: dict, title: str) -> Table:
     table.add_column("metric")
     table.add_column("value", justify="right")
     keys = [k for k in SUMMARY_KEYS if k in metrics]
-    keys += sorted(k for k in metrics if k.startswith(("rms_deg_", "mean_force_N_")))
+    keys += sorted(k for k in metrics if k.startswith(("rms_deg_", "mean_force_N_", "mean_torque_Nm_")))
     for key in keys:
         value = metrics[key]
         table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
@@ -340,7 +364,8 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
         result = run_reproduce(out, full=full, model=model, workers=workers, study=study,
                                log=lambda message: err_console.print(message, markup=False, highlight=False))
     except KeyboardInterrupt:
-        err_console.print(f"interrupted; partial results in {out}", markup=False, highlight=False)
+        err_console.print(f"interrupted; the parts that finished are in {out}", markup=False, highlight=False,
+                          soft_wrap=True)
         raise typer.Exit(code=130)
     table = Table(title=f"paper findings on {Path(result.model).name} ({result.study}, {result.wall_s:.0f} s)")
     for column in ("section", "finding", "paper", "ours", "verdict"):

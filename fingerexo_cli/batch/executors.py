@@ -27,8 +27,9 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Protocol
 
-from fingerexo_cli.batch.worker import (CaseOutcome, CaseTask, describe_exception, error_outcome, init_worker,
-                                        run_case, warm_up, watch_parent)
+from fingerexo_cli.batch.stop import ctrl_c_deferred
+from fingerexo_cli.batch.worker import (CaseOutcome, CaseTask, describe_exception, error_outcome, init_job_worker,
+                                        init_worker, run_case, warm_up)
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.names import ExecutorKind
 
@@ -114,9 +115,13 @@ class JobPool:
     def __init__(self, workers: int | None, max_jobs: int):
         check_executor(ExecutorKind.PROCESS, workers)
         self.workers = min(worker_count(workers), max(1, max_jobs))
-        self._pool = (ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context(),
-                                          initializer=watch_parent, initargs=(os.getpid(),))
-                      if self.workers > 1 else None)
+        self._pool = None
+        if self.workers > 1:
+            with ctrl_c_deferred():              # every worker started before a Ctrl-C can land
+                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context(),
+                                                 initializer=init_job_worker, initargs=(os.getpid(),))
+                for started in [self._pool.submit(int) for _ in range(self.workers)]:
+                    started.result()
 
     def map(self, fn: Callable, jobs: list) -> list:
         return list(self._pool.map(fn, jobs)) if self._pool else [fn(job) for job in jobs]
@@ -126,11 +131,24 @@ class JobPool:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
+    def kill(self) -> None:
+        """Stop now (Ctrl-C, an error): cancel what is queued and kill the workers; their jobs are lost."""
+        if self._pool is not None:
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                if process.is_alive():
+                    process.kill()
+            for process in processes:
+                process.join(timeout=5)
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
     def __enter__(self) -> "JobPool":
         return self
 
-    def __exit__(self, *exc) -> bool:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        self.kill() if exc_type is not None else self.close()
         return False
 
 

@@ -2,8 +2,26 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
+
+
+@contextlib.contextmanager
+def ctrl_c_deferred():
+    """Hold a Ctrl-C until the block is done (starting worker processes: a KeyboardInterrupt half-way
+    through would leave a child started that the pool does not know), then deliver it. Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if pending:
+            signal.raise_signal(signal.SIGINT)
 
 
 class StopOnSigint:

@@ -186,6 +186,12 @@ def watch_parent(parent_pid: int | None) -> None:
         threading.Thread(target=_exit_when_gone, args=(parent_pid,), daemon=True, name="watch-parent").start()
 
 
+def init_job_worker(parent_pid: int | None = None) -> None:
+    """Initializer of the batch layer's job pool: Ctrl-C is the parent's to handle; end with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch_parent(parent_pid)
+
+
 def init_worker(parent_pid: int | None = None) -> None:
     """Process-pool initializer: Ctrl-C is the parent's to handle (it cancels and flushes); end with the
     parent; warm up."""

@@ -39,13 +39,13 @@ def step_measures(time_s: np.ndarray, response: np.ndarray, reference: float, in
             "steady_state_error": float(reference - tail.mean())}
 
 
-def effort(time_s: np.ndarray, tension_N: np.ndarray, tendon_velocity_m_s: np.ndarray,
+def effort(time_s: np.ndarray, power_W: np.ndarray, tension_N: np.ndarray,
            muscle_excitation: np.ndarray) -> dict[str, float]:
-    """Device: positive work and peak power of the exotendons (shortening under tension); patient:
-    mean muscle excitation."""
-    power = np.maximum(tension_N, 0.0) * -tendon_velocity_m_s
+    """Device: positive work and peak of the power its actuators deliver (``power_W``, one column per
+    actuator), mean total cable tension (``tension_N``, >= 0; the cables only); patient: mean muscle
+    excitation."""
     dt = float(np.mean(np.diff(time_s))) if len(time_s) > 1 else 0.0
-    return {"device_work_J": float(np.sum(np.maximum(power, 0.0)) * dt),
-            "device_peak_power_W": float(power.max()) if power.size else 0.0,
-            "device_mean_tension_N": float(np.mean(np.maximum(tension_N, 0.0).sum(axis=1))),
+    return {"device_work_J": float(np.sum(np.maximum(power_W, 0.0)) * dt),
+            "device_peak_power_W": float(power_W.max()) if power_W.size else 0.0,
+            "device_mean_tension_N": float(np.mean(tension_N.sum(axis=1))) if tension_N.size else 0.0,
             "patient_mean_excitation": float(np.mean(muscle_excitation))}

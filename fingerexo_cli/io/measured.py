@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from fingerexo_cli.errors import DataError
+from fingerexo_cli.io.store import written
 
 # MuJoCo's joint limits are soft: under load a phalanx of 1e-6 kg m^2 passes its limit by several
 # degrees (the synthetic trials reach -7 deg at DIP). Within this margin of a limit an angle is accepted.
@@ -129,10 +130,10 @@ def read_measured(path: Path | str, model: mujoco.MjModel, exotendons: list[str]
 
 def write_measured(path: Path | str, trial: MeasuredTrial) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     frame = trial.to_frame()
-    if path.suffix.lower() == ".parquet":
-        frame.to_parquet(path, index=False)
-    else:
-        frame.to_csv(path, index=False, float_format="%.9g")
+    with written(path) as tmp:
+        if path.suffix.lower() == ".parquet":
+            frame.to_parquet(tmp, index=False)
+        else:
+            frame.to_csv(tmp, index=False, float_format="%.9g")
     return path

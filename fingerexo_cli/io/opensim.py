@@ -25,7 +25,6 @@ Every problem with a file raises :class:`DataError` with one line naming the fil
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +34,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt
 
 from fingerexo_cli.errors import DataError, ModelError, SpecError
+from fingerexo_cli.io.store import write_text
 
 _SPLIT = re.compile(r"\t+|\s+")
 
@@ -158,16 +158,42 @@ def lowpass(time: np.ndarray, values: np.ndarray, cutoff_hz: float) -> tuple[np.
     return time, filtfilt(b, a, values, axis=0, padtype="odd", padlen=padlen)
 
 
+ABSOLUTE_COORDINATE = re.compile(r"/jointset/[^/]+/([^/]+)/value")
+
+
+def coordinate_of(label: str) -> str | None:
+    """The coordinate a column holds: OpenSim 4's absolute state label
+    ``/jointset/<joint>/<coordinate>/value`` gives ``<coordinate>``; any other absolute label (speeds,
+    muscle states) is not a coordinate (None); a plain label (IK .mot, OpenSim 3) is its own name."""
+    match = ABSOLUTE_COORDINATE.fullmatch(label)
+    if match:
+        return match.group(1)
+    return None if label.startswith("/") else label
+
+
 def select_columns(storage: Storage, columns: dict[str, str] | None) -> dict[str, str]:
-    """Model joint -> file column: ``columns`` as given (every file column it names must exist), or
-    every file column under its own name."""
+    """Model joint -> file column: ``columns`` as given (a column may be named by its label or, for
+    OpenSim 4 absolute labels, by its coordinate), or every coordinate column of the file under its
+    coordinate's name."""
     if columns is None:
-        return {label: label for label in storage.labels}
+        return {coordinate_of(label): label for label in storage.labels if coordinate_of(label)}
+    by_coordinate = {coordinate_of(label): label for label in storage.labels if coordinate_of(label)}
+    columns = {joint: col if col in storage.columns else by_coordinate.get(col, col) for joint, col in columns.items()}
     missing = [col for col in columns.values() if col not in storage.columns]
     if missing:
         raise DataError(f"{storage.path}: no column {missing[0]!r} (trajectory.columns); the file has "
                         f"{storage.labels}")
     return dict(columns)
+
+
+def motion_joints(trajectory) -> list[str]:
+    """The joints a trajectory spec gives a reference for: its Eq. 1 joints and couplings, or its motion
+    file's coordinates; and its held joints."""
+    if getattr(trajectory, "file", None):
+        moving = list(select_columns(read_storage(trajectory.file), trajectory.columns))
+    else:
+        moving = [*trajectory.joints, *trajectory.coupled]
+    return moving + [j for j in trajectory.held_deg if j not in moving]
 
 
 def model_joints(model_path: Path | str) -> dict[str, str]:
@@ -233,11 +259,7 @@ def write_sto(path: Path | str, time: np.ndarray, columns: dict[str, np.ndarray]
              f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(["time", *labels])]
     table = np.column_stack([time, *data]) if data else time[:, None]
     lines += ["\t".join(_format(v) for v in row) for row in table]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_trial_sto(out: Path | str, series: dict[str, np.ndarray], attrs: dict[str, list[str]],

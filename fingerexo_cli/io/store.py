@@ -109,50 +109,55 @@ def _holder(out: Path) -> str:
 
 
 def _atomic(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
+    ensure_folder(path.parent)
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+@contextlib.contextmanager
+def written(path: Path | str):
+    """Write a file atomically: the caller writes the yielded temporary path (same folder), which then
+    replaces ``path``; a failure leaves the old file or none, never half of one, and an OS error on the
+    way (disk full, permissions) is one :class:`OutputError` line naming ``path``."""
+    path = Path(path)
+    tmp = _atomic(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno not in DISK_ERRNOS and not isinstance(exc, (PermissionError, IsADirectoryError,
+                                                                 NotADirectoryError)):
+            raise
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
 
 
 def write_text(path: Path, text: str) -> Path:
     """A text file written atomically (temp + rename): a failure leaves the old file or none, never half."""
-    path = Path(path)
-    tmp = _atomic(path)
-    try:
+    with written(path) as tmp:
         tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def save_figure(fig, path: Path, **savefig_kw) -> Path:
     """A matplotlib figure saved atomically (the format from ``path``'s suffix)."""
     path = Path(path)
-    tmp = _atomic(path)
-    try:
+    with written(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **savefig_kw)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 
 def write_csv(path: Path, frame: pd.DataFrame, **to_csv_kw) -> Path:
     """A CSV table written atomically."""
-    path = Path(path)
-    tmp = _atomic(path)
-    try:
+    with written(path) as tmp:
         frame.to_csv(tmp, **to_csv_kw)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def write_table(path: Path, rows: list[dict]) -> None:
-    tmp = _atomic(path)
-    pd.DataFrame(rows).to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    with written(path) as tmp:
+        pd.DataFrame(rows).to_parquet(tmp, index=False)
 
 
 UNITS = {"time_s": "s", "q_rad": "rad", "q_ref_rad": "rad", "excitation": "1", "activation": "1",
@@ -176,8 +181,7 @@ def write_series(path: Path, groups: dict[str, tuple[dict[str, np.ndarray], dict
     carries its ``units`` and its column names (``columns``, JSON); ``time_s`` is the dimension scale of
     every dataset's first axis; ``group_attrs[name]`` (a case's swept parameters) become the group's
     attributes."""
-    tmp = _atomic(path)
-    with h5py.File(tmp, "w") as f:
+    with written(path) as tmp, h5py.File(tmp, "w") as f:
         for group_name, (arrays, attrs) in groups.items():
             group = f.create_group(group_name) if group_name else f
             for key, value in (group_attrs or {}).get(group_name, {}).items():
@@ -192,7 +196,6 @@ def write_series(path: Path, groups: dict[str, tuple[dict[str, np.ndarray], dict
                 if key in attrs:
                     ds.attrs["columns"] = json.dumps(list(attrs[key]))
             _time_as_scale(group)
-    os.replace(tmp, path)
 
 
 def _time_as_scale(group) -> None:
@@ -213,14 +216,12 @@ def file_sha256(path: Path | str) -> str:
 def write_manifest(path: Path, spec: dict, extra: dict | None = None) -> None:
     """The run's resolved spec, package versions, git revision, ``extra``, and the SHA-256 of the model
     file it ran (the spec's ``model``, or its base trial's)."""
-    tmp = _atomic(path)
     body = {"spec": spec, "versions": package_versions(), "git_revision": git_revision()}
     body.update(extra or {})
     model = spec.get("model") or (body.get("base_trial") or {}).get("model")
     if isinstance(model, str) and Path(model).is_file():
         body["model_sha256"] = file_sha256(model)
-    tmp.write_text(json.dumps(body, indent=2, default=str))
-    os.replace(tmp, path)
+    write_text(path, json.dumps(body, indent=2, default=str))
 
 
 def read_series(path: Path) -> dict[str, tuple[dict[str, np.ndarray], dict[str, list[str]]]]:
@@ -289,10 +290,8 @@ def read_journal(path: Path) -> list[dict]:
 def write_case_series(folder: Path, name: str, arrays: dict[str, np.ndarray], attrs: dict[str, list[str]]) -> None:
     """Spool one case's series to ``folder/name.npz`` (atomic) until they are gathered into series.h5."""
     path = Path(folder) / f"{name}.npz"
-    tmp = _atomic(path)
-    with open(tmp, "wb") as f:
+    with written(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, __columns__=np.array(json.dumps(attrs)), **arrays)
-    os.replace(tmp, path)
 
 
 def read_case_series(path: Path) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:

@@ -27,6 +27,7 @@ import numpy as np
 
 from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.errors import ModelError, SpecError
+from fingerexo_cli.io.opensim import motion_joints
 from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.model.index import named
@@ -49,6 +50,21 @@ class BuiltModel:
     spring_tendon_ids: dict[str, int] = field(default_factory=dict)
     misalignment_mm: float | None = None
     trial: TrialSpec | None = None
+
+    @property
+    def torque_actuated(self) -> np.ndarray:
+        """Per actuator: True where it acts on a joint (its output is a torque, N m), False where it pulls
+        a tendon or acts at a site (a force, N)."""
+        joint_kinds = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+        return np.isin(self.model.actuator_trntype, joint_kinds)
+
+    def output(self, actuator_force: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """What actuators ``ids`` deliver, from MuJoCo's scalar ``actuator_force`` (rows: samples): a
+        tendon's tension, N (gear x pull, >= 0 while it pulls), or a joint actuator's torque, N m (gear x
+        force, + in the joint's positive direction)."""
+        gear = self.model.actuator_gear[ids, 0]
+        sign = np.where(self.torque_actuated[ids], 1.0, -1.0)
+        return actuator_force[..., ids] * (sign * gear)
 
     def joint_dof(self, name: str) -> int:
         return int(named(self.model).dof(name))
@@ -149,6 +165,9 @@ def _regenerate(spec: mujoco.MjSpec, values: dict[str, float], path: Path, sourc
     return mujoco.MjSpec.from_string(_generated_text(design))
 
 
+DEFAULT_TRACKING_WEIGHT = 1000.0     # Eq. (3)'s finger-joint weight (Agarwal et al. 2016, §3.4)
+
+
 @functools.cache
 def _default_trial() -> TrialSpec:
     """The trial spec's defaults, built once (every build compares against them)."""
@@ -156,10 +175,12 @@ def _default_trial() -> TrialSpec:
 
 
 def resolve_model_defaults(trial: TrialSpec, joint_names) -> TrialSpec:
-    """Drop the default tracking weights and held angles of joints the model does not have (the defaults
-    name this package's exoskeleton joints), also where a dotted override edited one entry of the
-    default mapping (every default key still there); a mapping the user wrote is kept, and checked by
-    the build."""
+    """Fit the trial's default mappings to the model: drop the default tracking weights and held angles of
+    joints the model does not have (the defaults name this package's finger and exoskeleton joints), also
+    where a dotted override edited one entry of a default mapping (every default key still there); give
+    every other joint the trajectory moves or holds the finger joints' weight (so any model's joints are
+    tracked without a weights list; joints the trajectory does not name are free). A mapping the user
+    wrote is kept as written, and checked by the build."""
     updates = {}
     joint_names = set(joint_names)
     defaults = _default_trial()
@@ -169,9 +190,16 @@ def resolve_model_defaults(trial: TrialSpec, joint_names) -> TrialSpec:
         return {j: v for j, v in given.items() if j in joint_names or not (from_default and default.get(j) == v)}
 
     held = kept(trial.trajectory.held_deg, defaults.trajectory.held_deg, "held_deg" in trial.trajectory.model_fields_set)
+    trajectory = trial.trajectory
     if held != trial.trajectory.held_deg:
-        updates["trajectory"] = trial.trajectory.model_copy(update={"held_deg": held})
-    weights = kept(trial.cmc.weights, defaults.cmc.weights, "weights" in trial.cmc.model_fields_set)
+        trajectory = trial.trajectory.model_copy(update={"held_deg": held})
+        updates["trajectory"] = trajectory
+    weights_set = "weights" in trial.cmc.model_fields_set
+    weights = kept(trial.cmc.weights, defaults.cmc.weights, weights_set)
+    if not weights_set or set(defaults.cmc.weights) <= set(trial.cmc.weights):
+        for joint in motion_joints(trajectory):
+            if joint in joint_names and joint not in weights:
+                weights[joint] = DEFAULT_TRACKING_WEIGHT
     if weights != trial.cmc.weights:
         updates["cmc"] = trial.cmc.model_copy(update={"weights": weights})
     return trial.model_copy(update=updates) if updates else trial

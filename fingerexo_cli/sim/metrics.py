@@ -58,11 +58,17 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
         out[f"peak_reaction_N_{j}"] = float(magnitude[:, reaction_joints.index(j)].max()) if traj.n else float("nan")
 
     names = built.actuator_names
-    tension = -traj.actuator_force
+    torque_actuated = built.torque_actuated
+    output = built.output(traj.actuator_force, np.arange(m.nu))       # N (tendons) or N m (joints)
+    active_output = built.output(traj.active_force, np.arange(m.nu))
     for i in built.muscle_ids:
         name = names[i]
-        out[f"mean_force_N_{name}"] = float(np.mean(np.maximum(tension[:, i], 0.0))) if traj.n else float("nan")
-        out[f"mean_active_force_N_{name}"] = float(np.mean(np.maximum(-traj.active_force[:, i], 0.0))) if traj.n else float("nan")
+        if torque_actuated[i]:
+            out[f"mean_torque_Nm_{name}"] = float(np.mean(np.abs(output[:, i]))) if traj.n else float("nan")
+        else:
+            out[f"mean_force_N_{name}"] = float(np.mean(np.maximum(output[:, i], 0.0))) if traj.n else float("nan")
+            out[f"mean_active_force_N_{name}"] = (float(np.mean(np.maximum(active_output[:, i], 0.0))) if traj.n
+                                                  else float("nan"))
         out[f"mean_excitation_{name}"] = float(np.mean(traj.ctrl[:, i])) if traj.n else float("nan")
         out[f"mean_activation_{name}"] = float(np.mean(traj.activation[:, i])) if traj.n else float("nan")
         out[f"bound_active_frac_{name}"] = float(np.mean(traj.bound_active[:, i])) if traj.n else float("nan")
@@ -75,8 +81,13 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
         if not ids:
             continue
         names_in = [names[i] for i in ids]
-        out[f"mean_{group}_force_N"] = float(np.mean([out[f"mean_force_N_{n}"] for n in names_in]))
-        out[f"mean_{group}_active_force_N"] = float(np.mean([out[f"mean_active_force_N_{n}"] for n in names_in]))
+        pulling = [names[i] for i in ids if not torque_actuated[i]]
+        turning = [names[i] for i in ids if torque_actuated[i]]
+        if pulling:                       # forces and torques are averaged apart: N and N m do not mix
+            out[f"mean_{group}_force_N"] = float(np.mean([out[f"mean_force_N_{n}"] for n in pulling]))
+            out[f"mean_{group}_active_force_N"] = float(np.mean([out[f"mean_active_force_N_{n}"] for n in pulling]))
+        if turning:
+            out[f"mean_{group}_torque_Nm"] = float(np.mean([out[f"mean_torque_Nm_{n}"] for n in turning]))
         out[f"mean_{group}_excitation"] = float(np.mean([out[f"mean_excitation_{n}"] for n in names_in]))
         out[f"mean_{group}_activation"] = float(np.mean([out[f"mean_activation_{n}"] for n in names_in]))
 
@@ -92,14 +103,21 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     dt = np.diff(traj.time_s).mean() if traj.n > 1 else 0.0
     for i in built.exotendon_ids:
         name = names[i]
-        tid = int(m.actuator_trnid[i, 0])
-        length = replayed["tendon_length_m"][:, tid]
-        speed = replayed["tendon_velocity_m_s"][:, tid]
-        force = np.maximum(tension[:, i], 0.0)
-        power = force * -speed        # positive while the actuator shortens the cable under tension
-        out[f"peak_tension_N_{name}"] = float(force.max()) if traj.n else float("nan")
-        out[f"excursion_mm_{name}"] = float(1000 * (length.max() - length.min())) if traj.n else float("nan")
-        out[f"peak_speed_mm_s_{name}"] = float(1000 * np.abs(speed).max()) if traj.n else float("nan")
+        power = device_power(built, traj, replayed, np.array([i]))[:, 0]
+        if torque_actuated[i]:                # a joint motor: torque, angle and angular speed
+            joint = int(m.actuator_trnid[i, 0])
+            angle = np.rad2deg(traj.qpos[:, m.jnt_qposadr[joint]])
+            speed = np.rad2deg(traj.qvel[:, m.jnt_dofadr[joint]])
+            out[f"peak_torque_Nm_{name}"] = float(np.abs(output[:, i]).max()) if traj.n else float("nan")
+            out[f"excursion_deg_{name}"] = float(angle.max() - angle.min()) if traj.n else float("nan")
+            out[f"peak_speed_deg_s_{name}"] = float(np.abs(speed).max()) if traj.n else float("nan")
+        else:                                 # a cable: tension, length and speed
+            tid = int(m.actuator_trnid[i, 0])
+            length = replayed["tendon_length_m"][:, tid]
+            speed = replayed["tendon_velocity_m_s"][:, tid]
+            out[f"peak_tension_N_{name}"] = float(np.maximum(output[:, i], 0.0).max()) if traj.n else float("nan")
+            out[f"excursion_mm_{name}"] = float(1000 * (length.max() - length.min())) if traj.n else float("nan")
+            out[f"peak_speed_mm_s_{name}"] = float(1000 * np.abs(speed).max()) if traj.n else float("nan")
         out[f"peak_power_W_{name}"] = float(power.max()) if traj.n else float("nan")
         out[f"work_J_{name}"] = float(np.sum(np.maximum(power, 0.0)) * dt)
     for name, tid in built.spring_tendon_ids.items():
@@ -119,9 +137,26 @@ def effort_metrics(built: BuiltModel, traj: Trajectory, replayed: dict) -> dict[
     of the muscles that are not the device's)."""
     exo = built.exotendon_ids
     patient = np.array([i for i in built.muscle_ids if i not in set(exo)], dtype=int)
-    tendons = built.model.actuator_trnid[exo, 0]
-    return effort(traj.time_s, -traj.actuator_force[:, exo], replayed["tendon_velocity_m_s"][:, tendons],
+    pulling = exo[~built.torque_actuated[exo]]
+    return effort(traj.time_s, device_power(built, traj, replayed, exo),
+                  np.maximum(built.output(traj.actuator_force, pulling), 0.0),
                   traj.ctrl[:, patient] if patient.size else np.zeros((traj.n, 1)))
+
+
+def device_power(built: BuiltModel, traj: Trajectory, replayed: dict, ids: np.ndarray) -> np.ndarray:
+    """Mechanical power the actuators ``ids`` deliver, W (rows: samples): a cable's tension (>= 0) times
+    its shortening speed; a joint motor's torque times the joint's angular velocity."""
+    m = built.model
+    output = built.output(traj.actuator_force, ids)
+    speed = np.zeros_like(output)
+    for k, i in enumerate(ids):
+        target = int(m.actuator_trnid[i, 0])
+        if built.torque_actuated[i]:
+            speed[:, k] = traj.qvel[:, m.jnt_dofadr[target]]
+        else:
+            output[:, k] = np.maximum(output[:, k], 0.0)
+            speed[:, k] = -replayed["tendon_velocity_m_s"][:, target]
+    return output * speed
 
 
 def device_metrics(traj: Trajectory) -> dict[str, float]:

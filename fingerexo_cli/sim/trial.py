@@ -88,22 +88,26 @@ def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: li
     actuator; reserve torques; joint reaction forces; spring forces."""
     m = built.model
     muscles = built.muscle_ids
+    names = [built.actuator_names[i] for i in muscles]
+    turning = built.torque_actuated[muscles]
+    pulling_ids, turning_ids = muscles[~turning], muscles[turning]
     series = {
         "time_s": traj.time_s,
         "q_rad": traj.qpos[:, traj.tracked_qpos],
         "q_ref_rad": traj.q_ref,
         "excitation": traj.ctrl[:, muscles],
         "activation": traj.activation[:, muscles],
-        "force_N": -traj.actuator_force[:, muscles],
-        "active_force_N": -traj.active_force[:, muscles],
+        "force_N": built.output(traj.actuator_force, pulling_ids),
+        "active_force_N": built.output(traj.active_force, pulling_ids),
         "reserve_torque_Nm": traj.actuator_force[:, built.reserve_ids] * m.actuator_gear[built.reserve_ids, 0],
     }
-    attrs = {"q_rad": traj.tracked, "q_ref_rad": traj.tracked,
-             "excitation": [built.actuator_names[i] for i in muscles],
-             "activation": [built.actuator_names[i] for i in muscles],
-             "force_N": [built.actuator_names[i] for i in muscles],
-             "active_force_N": [built.actuator_names[i] for i in muscles],
+    attrs = {"q_rad": traj.tracked, "q_ref_rad": traj.tracked, "excitation": names, "activation": names,
+             "force_N": [built.actuator_names[i] for i in pulling_ids],
+             "active_force_N": [built.actuator_names[i] for i in pulling_ids],
              "reserve_torque_Nm": built.reserve_joint}
+    if turning_ids.size:                      # joint actuators (motors): torque, N m
+        series["torque_Nm"] = built.output(traj.actuator_force, turning_ids)
+        attrs["torque_Nm"] = [built.actuator_names[i] for i in turning_ids]
     if replayed:
         series["joint_reaction_N"] = replayed["joint_reaction_N"]
         attrs["joint_reaction_N"] = joints

@@ -31,6 +31,7 @@ except Exception as exc:   # e.g. MUJOCO_GL=osmesa without libosmesa6: PyOpenGL 
 import h5py  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
+from fingerexo_cli.io.store import written  # noqa: E402
 from fingerexo_cli.model.build import load_model, one_line  # noqa: E402
 
 STILL_POSE_DEG = {"mcp": 30.0, "pip": 40.0, "dip": 25.0}
@@ -109,9 +110,8 @@ def render_still(model_path: Path, out: Path, width: int, height: int) -> None:
     with make_renderer(model, width, height) as renderer:
         renderer.update_scene(data, camera=camera, scene_option=scene_option())
         pixels = renderer.render()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(pixels).save(out)
+    with written(out) as tmp:
+        Image.fromarray(pixels).save(tmp, format=Image.registered_extensions().get(Path(out).suffix.lower(), "PNG"))
 
 
 def read_joint_series(series_path: Path) -> tuple[np.ndarray, list[str], np.ndarray]:
@@ -163,7 +163,6 @@ def render_animation(model_path: Path, series_path: Path, out: Path, width: int,
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera, scene_option=option)
             frames.append(Image.fromarray(renderer.render()))
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(out, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0,
-                   optimize=True)
+    with written(out) as tmp:
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], duration=round(1000 / fps),
+                       loop=0, optimize=True)

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from fingerexo_cli.errors import DataError  # noqa: E402
-from fingerexo_cli.io.store import save_figure  # noqa: E402
+from fingerexo_cli.io.store import claimed_folder, save_figure  # noqa: E402
 
 HEATMAP_METRICS = {
     "exo_angle_metric_deg": ("exoskeleton joint angle metric (Eq. 5)", "deg", "fig08_exo_angle_metric.png"),
@@ -70,7 +70,6 @@ def heatmap(table: pd.DataFrame, metric: str, out: Path) -> Path:
                 ax.set_ylabel("k4 (N/m)")
     fig.colorbar(image, ax=axes, shrink=0.8, label=f"{label} ({unit})")
     fig.suptitle(f"{label}; blank: infeasible", fontsize=10)
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out, dpi=110)
     plt.close(fig)
     return out
@@ -95,7 +94,6 @@ def chosen_design_panels(table: pd.DataFrame, out: Path) -> Path:
     k1, k2 = table["k1"].iloc[0], table["k2"].iloc[0]
     fig.suptitle(f"k1 = {k1:g}, k2 = {k2:g} N/m; blank: infeasible", fontsize=10)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out, dpi=110)
     plt.close(fig)
     return out
@@ -145,7 +143,6 @@ def time_series(group: h5py.Group, title: str, out: Path) -> Path:
     ax.legend(fontsize=7, ncol=2)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out, dpi=100)
     plt.close(fig)
     return out
@@ -157,24 +154,25 @@ def plot_results(folder: Path, cases: list[str] | None = None, out: Path | None 
     folder = Path(folder)
     out = Path(out) if out is not None else folder / "plots"
     table = _read_table(folder)
-    written = []
-    if {"k1", "k2", "k3", "k4"} <= set(table.columns) and table["k3"].nunique() > 1 and table["k4"].nunique() > 1:
-        if table["k1"].nunique() == 1 and table["k2"].nunique() == 1:
-            written.append(chosen_design_panels(table, out / "fig14_chosen_k1_k2.png"))
-        else:
-            for metric, (_, _, name) in HEATMAP_METRICS.items():
-                if metric in table.columns:      # a model without exoskeleton joints has no Eq. 5 metric
-                    written.append(heatmap(table, metric, out / name))
-    series_path = folder / "series.h5"
-    if series_path.is_file():
-        groups = _groups(series_path)
-        names = cases or list(groups)[:4]
-        for name in names:
-            if name not in groups:
-                raise DataError(f"{series_path}: no case or variant '{name}' (have: {', '.join(list(groups)[:10])} ...)")
-            label = name
-            if "case_id" in table.columns and name in set(table["case_id"]):
-                row = table[table["case_id"] == name].iloc[0]
-                label = name + ": " + ", ".join(f"{k} = {row[k]:g}" for k in ("k1", "k2", "k3", "k4") if k in row)
-            written.append(time_series(groups[name], label, out / f"series_{name}.png"))
+    with claimed_folder(out, "plot") as out:
+        written = []
+        if {"k1", "k2", "k3", "k4"} <= set(table.columns) and table["k3"].nunique() > 1 and table["k4"].nunique() > 1:
+            if table["k1"].nunique() == 1 and table["k2"].nunique() == 1:
+                written.append(chosen_design_panels(table, out / "fig14_chosen_k1_k2.png"))
+            else:
+                for metric, (_, _, name) in HEATMAP_METRICS.items():
+                    if metric in table.columns:      # a model without exoskeleton joints has no Eq. 5 metric
+                        written.append(heatmap(table, metric, out / name))
+        series_path = folder / "series.h5"
+        if series_path.is_file():
+            groups = _groups(series_path)
+            names = cases or list(groups)[:4]
+            for name in names:
+                if name not in groups:
+                    raise DataError(f"{series_path}: no case or variant '{name}' (have: {', '.join(list(groups)[:10])} ...)")
+                label = name
+                if "case_id" in table.columns and name in set(table["case_id"]):
+                    row = table[table["case_id"] == name].iloc[0]
+                    label = name + ": " + ", ".join(f"{k} = {row[k]:g}" for k in ("k1", "k2", "k3", "k4") if k in row)
+                written.append(time_series(groups[name], label, out / f"series_{name}.png"))
     return written

@@ -50,7 +50,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from fingerexo_cli.batch.plan import read_trial_dict, trial_from_dict  # noqa: E402
 from fingerexo_cli.errors import DataError, SolverError  # noqa: E402
 from fingerexo_cli.io.opensim import Storage, read_storage, write_trial_sto  # noqa: E402
-from fingerexo_cli.io.store import save_figure, write_table  # noqa: E402
+from fingerexo_cli.io.store import claimed_folder, ensure_folder, save_figure, write_csv, write_table  # noqa: E402
 from fingerexo_cli.sim.trial import run_trial  # noqa: E402
 
 
@@ -157,7 +157,7 @@ def import_opensim():
 @contextlib.contextmanager
 def _output_to(path: Path):
     """Send this process's stdout and stderr (file descriptors 1 and 2: OpenSim's C++ log) to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    ensure_folder(path.parent)
     sys.stdout.flush()
     sys.stderr.flush()
     saved = [os.dup(1), os.dup(2)]
@@ -227,8 +227,7 @@ def run_opensim_cmc(setup: CMCSetup, out: Path) -> OpenSimRun:
             os.chdir(cwd)
         if not ok:
             raise SolverError(f"{setup.path}: OpenSim's CMC did not finish (log: {log})")
-        out.mkdir(parents=True, exist_ok=True)
-        shutil.copytree(results, out, dirs_exist_ok=True)
+        shutil.copytree(results, ensure_folder(out), dirs_exist_ok=True)
         states = read_storage(out / f"{setup.name}_states.sto")
         forces = read_storage(out / f"{setup.name}_Actuation_force.sto")
         perr_path = out / f"{setup.name}_pErr.sto"
@@ -315,6 +314,11 @@ def compare_opensim(config: Path | str, setup_path: Path | str, out: Path | str,
     setup = read_cmc_setup(setup_path)
     import_opensim()                                   # fail before running anything
     spec = _our_spec(config, list(overrides or []), setup, notes)
+    with claimed_folder(out, "compare-opensim") as out:
+        return _compare_into(out, config, setup, spec, notes)
+
+
+def _compare_into(out: Path, config: Path, setup: CMCSetup, spec, notes: list[str]) -> ComparisonResult:
     start = time.perf_counter()
     ours = run_trial(spec, source=str(config))
     our_total = time.perf_counter() - start
@@ -402,11 +406,7 @@ def compare_opensim(config: Path | str, setup_path: Path | str, out: Path | str,
                  f"{float(metrics.get('wall_s', float('nan'))):.3f} s, model build "
                  f"{float(metrics.get('build_s', 0.0)):.2f} s")
 
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / "comparison.csv"
-    tmp = csv.with_name(f".{csv.name}.tmp-{os.getpid()}")
-    pd.DataFrame(rows).to_csv(tmp, index=False)
-    os.replace(tmp, csv)
+    csv = write_csv(out / "comparison.csv", pd.DataFrame(rows), index=False)
     png = plot_comparison(out / "comparison.png", grid, tracked, coordinate, q_ours, q_ref, osr, force_names, f_ours)
     files += [csv, png]
     return ComparisonResult(rows=rows, notes=notes, out=out, files=files)
@@ -433,7 +433,6 @@ def plot_comparison(path: Path, grid, tracked, coordinate, q_ours, q_ref, osr: O
     ax_f.legend(fontsize=7, ncol=3)
     ax_q.set_title("CMC: OpenSim (solid) vs fingerexo (dashed)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

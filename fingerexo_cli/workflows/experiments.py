@@ -146,6 +146,13 @@ def run_experiment(name_or_path: str | Path, out: Path | None = None,
     (e.g. ``model=...`` to run the experiment on another model)."""
     path = Path(name_or_path) if str(name_or_path).endswith(".yaml") else experiment_path(str(name_or_path))
     spec, trials, validated = plan_experiment(path, overrides)
+    if out is None:
+        return _run_variants(path, spec, trials, validated)
+    with claimed_folder(out, "experiment") as out:     # held for the run: a second writer is refused at once
+        return _run_variants(path, spec, trials, validated, out)
+
+
+def _run_variants(path: Path, spec, trials: dict, validated: dict, out: Path | None = None) -> ExperimentResult:
     results = {name: run_trial(trial, source=str(path)) for name, trial in validated.items()}
     rows = [{"variant": name, **r.metrics} for name, r in results.items()]
     healthy = results[BASELINE].metrics
@@ -167,11 +174,10 @@ def run_experiment(name_or_path: str | Path, out: Path | None = None,
     result = ExperimentResult(path.stem, rows, [{"variant": k, **v} for k, v in comparison.items()],
                               spec.hypothesis, holds, notes)
     if out is not None:
-        with claimed_folder(out, "experiment") as out:
-            write_table(out / "metrics.parquet", rows)
-            write_table(out / "comparison.parquet", result.comparison)
-            write_series(out / "series.h5", {name: (r.series, r.attrs) for name, r in results.items()})
-            write_manifest(out / "manifest.json", spec.model_dump(mode="json"),
-                           {"experiment": path.stem, "hypothesis": HYPOTHESES[spec.hypothesis], "holds": holds,
-                            "notes": notes, "base_trial": trials[BASELINE][0]})
+        write_table(out / "metrics.parquet", rows)
+        write_table(out / "comparison.parquet", result.comparison)
+        write_series(out / "series.h5", {name: (r.series, r.attrs) for name, r in results.items()})
+        write_manifest(out / "manifest.json", spec.model_dump(mode="json"),
+                       {"experiment": path.stem, "hypothesis": HYPOTHESES[spec.hypothesis], "holds": holds,
+                        "notes": notes, "base_trial": trials[BASELINE][0]})
     return result

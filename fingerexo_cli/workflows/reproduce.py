@@ -18,7 +18,6 @@ How a finding over the grid is measured (feasible designs only, ``status == ok``
 
 from __future__ import annotations
 
-import csv
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -34,7 +33,7 @@ from fingerexo_cli.workflows.experiments import ExperimentResult, list_experimen
 from fingerexo_cli.batch.single import run_trial_to_folder
 from fingerexo_cli.batch.study import run_study
 from fingerexo_cli.batch.plan import load_trial
-from fingerexo_cli.io.store import write_manifest
+from fingerexo_cli.io.store import claimed_folder, write_csv, write_manifest, write_text
 from fingerexo_cli.names import FINGER_JOINTS, SPRINGS
 from fingerexo_cli.paths import CONFIGS_DIR
 
@@ -371,19 +370,11 @@ def experiment_findings(healthy: dict, experiments: dict[str, ExperimentResult])
 
 
 def write_scorecard(out: Path, findings: list[Finding], extra: dict[str, Any]) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path, json_path = out / "scorecard.csv", out / "scorecard.json"
     fields = list(asdict(findings[0]).keys()) if findings else ["key"]
-    tmp = csv_path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        for f in findings:
-            writer.writerow(asdict(f))
-    tmp.replace(csv_path)
-    tmp = json_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({**extra, "findings": [asdict(f) for f in findings]}, indent=2, default=str))
-    tmp.replace(json_path)
+    csv_path = write_csv(out / "scorecard.csv", pd.DataFrame([asdict(f) for f in findings], columns=fields),
+                         index=False)
+    json_path = write_text(out / "scorecard.json", json.dumps({**extra, "findings": [asdict(f) for f in findings]},
+                                                              indent=2, default=str))
     return [csv_path, json_path]
 
 
@@ -394,9 +385,7 @@ def _study_file(out: Path, base: Path, model: Path | None) -> Path:
     data = yaml.safe_load(base.read_text())
     data["trial"] = str((base.parent / data["trial"]).resolve())
     data["overrides"] = list(data.get("overrides", [])) + [f"model={model}"]
-    path = out / base.name
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return write_text(out / base.name, yaml.safe_dump(data, sort_keys=False))
 
 
 def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None = None, workers: int | None = None,
@@ -406,35 +395,34 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
     stiffness study (any study YAML sweeping k1-k4 over the healthy trial)."""
     start = time.perf_counter()
     log = log or (lambda message: None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     model_path = Path(model).resolve() if model is not None else None
     if model_path is not None and not model_path.is_file():
         raise SpecError(f"--model {model}: model file not found")
-    overrides = [f"model={model_path}"] if model_path is not None else []
-    log("healthy, low and high stiffness trials")
-    healthy = run_trial_to_folder(CONFIGS / "healthy.yaml", overrides, out / "healthy")
-    low = run_trial_to_folder(CONFIGS / "low_stiffness.yaml", overrides, out / "low_stiffness")
-    high = run_trial_to_folder(CONFIGS / "high_stiffness.yaml", overrides, out / "high_stiffness")
-    experiments = {}
-    for name in list_experiments():
-        log(f"experiment {name}")
-        experiments[name] = run_experiment(name, out / "experiments" / name, overrides=overrides)
     if study is not None and full:
         raise SpecError("--study and --full: choose one stiffness study")
     base_study = Path(study) if study is not None else (FULL_STUDY if full else SLICE_STUDY)
     if not base_study.is_file():
         raise SpecError(f"--study {study}: file not found")
-    study = _study_file(out, base_study, model_path)
-    log(f"stiffness study {study.name}")
-    summary = run_study(study, out / "stiffness", workers=workers, executor=executor, progress=progress)
-    if summary.interrupted:
-        raise KeyboardInterrupt
-    grid = pd.read_parquet(out / "stiffness" / "metrics.parquet")
-    findings = score(healthy, low, high, experiments, grid)
-    wall_s = time.perf_counter() - start
-    model_name = str(model_path) if model_path is not None else str(load_trial(CONFIGS / "healthy.yaml").model)
-    extra = {"model": model_name, "study": study.name, "n_designs": len(grid), "wall_s": wall_s}
-    files = write_scorecard(out, findings, extra)
-    write_manifest(out / "manifest.json", {"full": full, "model": model_name}, extra)
+    overrides = [f"model={model_path}"] if model_path is not None else []
+    with claimed_folder(out_dir, "reproduce") as out:
+        log("healthy, low and high stiffness trials")
+        healthy = run_trial_to_folder(CONFIGS / "healthy.yaml", overrides, out / "healthy")
+        low = run_trial_to_folder(CONFIGS / "low_stiffness.yaml", overrides, out / "low_stiffness")
+        high = run_trial_to_folder(CONFIGS / "high_stiffness.yaml", overrides, out / "high_stiffness")
+        experiments = {}
+        for name in list_experiments():
+            log(f"experiment {name}")
+            experiments[name] = run_experiment(name, out / "experiments" / name, overrides=overrides)
+        study = _study_file(out, base_study, model_path)
+        log(f"stiffness study {study.name}")
+        summary = run_study(study, out / "stiffness", workers=workers, executor=executor, progress=progress)
+        if summary.interrupted:
+            raise KeyboardInterrupt
+        grid = pd.read_parquet(out / "stiffness" / "metrics.parquet")
+        findings = score(healthy, low, high, experiments, grid)
+        wall_s = time.perf_counter() - start
+        model_name = str(model_path) if model_path is not None else str(load_trial(CONFIGS / "healthy.yaml").model)
+        extra = {"model": model_name, "study": study.name, "n_designs": len(grid), "wall_s": wall_s}
+        files = write_scorecard(out, findings, extra)
+        write_manifest(out / "manifest.json", {"full": full, "model": model_name}, extra)
     return ReproduceResult(out, findings, wall_s, model_name, study.name, files + [out / "manifest.json"])

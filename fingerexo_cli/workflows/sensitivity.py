@@ -131,8 +131,8 @@ def run_sensitivity(config: Path | str, out_dir: Path | str, workers: int | None
     unique = {}
     for _, _, case_id, trial in points:
         unique.setdefault(case_id, trial)
-    log(f"{len(points)} Morris points ({spec.trajectories} trajectories x {width}), {len(unique)} distinct")
     with claimed_folder(out, "sensitivity") as out:
+        log(f"{len(points)} Morris points ({spec.trajectories} trajectories x {width}), {len(unique)} distinct")
         for name in (METRICS_FILE, INDICES_FILE):
             (out / name).unlink(missing_ok=True)
         outcomes: dict[str, dict] = {}

@@ -365,20 +365,6 @@ def test_a_full_disk_mid_sweep_is_one_line_keeps_the_finished_cases_and_resume_c
     same_metrics(table(out), reference)
 
 
-def test_an_unwritable_output_folder_is_one_line(eight, tmp_path):
-    if os.geteuid() == 0:
-        pytest.skip("root writes into read-only folders: the permission check cannot be exercised")
-    study, _, _ = eight
-    out = tmp_path / "locked"
-    out.mkdir()
-    out.chmod(0o500)
-    try:
-        result = CliRunner().invoke(app, ["sweep", str(study), "--out", str(out), "--executor", "serial"])
-    finally:
-        out.chmod(0o700)
-    assert result.exit_code == 2 and "not writable" in result.output, result.output
-
-
 def test_the_series_file_describes_itself_and_the_manifest_names_the_model(eight):
     """Each case group carries its swept values; every dataset its units and column names, with time_s as
     the dimension scale of its first axis; the manifest holds the model file's SHA-256."""

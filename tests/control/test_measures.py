@@ -38,7 +38,7 @@ def test_effort_counts_only_positive_work():
     t = np.linspace(0, 1, 101)
     tension = np.full((101, 1), 10.0)
     velocity = np.where(t < 0.5, -0.01, 0.01)[:, None]     # shortening, then lengthening
-    e = effort(t, tension, velocity, np.full((101, 2), 0.2))
+    e = effort(t, tension * -velocity, tension, np.full((101, 2), 0.2))     # power = tension x shortening speed
     assert e["device_peak_power_W"] == pytest.approx(0.1)
     assert e["device_work_J"] == pytest.approx(0.1 * 0.5, rel=0.03)
     assert e["patient_mean_excitation"] == pytest.approx(0.2)

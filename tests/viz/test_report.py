@@ -43,7 +43,7 @@ def test_plot_command_writes_heatmaps_and_series(tmp_path):
     write_series(folder / "series.h5", {case: (arrays, attrs)})
     result = CliRunner().invoke(app, ["plot", str(folder)])
     assert result.exit_code == 0, result.output
-    names = sorted(p.name for p in (folder / "plots").iterdir())
+    names = sorted(p.name for p in (folder / "plots").iterdir() if not p.name.startswith("."))
     assert names == ["fig08_exo_angle_metric.png", "fig09_finger_angle_error.png", "fig11_joint_reaction.png",
                      f"series_{case}.png"]
     bad = CliRunner().invoke(app, ["plot", str(tmp_path / "nothing")])

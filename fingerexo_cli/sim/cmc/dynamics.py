@@ -80,14 +80,22 @@ class Linearizer:
         m = self.model
         self._act_saved[:] = data.act
         self._ctrl_saved[:] = data.ctrl
-        data.act[:] = 0.0
-        data.ctrl[:] = 0.0
-        mujoco.mj_fwdActuation(m, data)
-        self.force_at_zero[:] = data.actuator_force
-        data.act[:] = 1.0
-        data.ctrl[:] = 1.0
-        mujoco.mj_fwdActuation(m, data)
-        np.subtract(data.actuator_force, self.force_at_zero, out=self.force_per_unit)
+        # force at x = 0 and per unit x, the QP's variable (activation, or the control of an actuator
+        # without activation state): with MuJoCo's clamping of ctrl to ctrlrange off, so that a motor whose
+        # range excludes 0 or 1 (ctrlrange [-1, 0]) is still measured; the QP bounds x to the range.
+        flags = m.opt.disableflags
+        m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+        try:
+            data.act[:] = 0.0
+            data.ctrl[:] = 0.0
+            mujoco.mj_fwdActuation(m, data)
+            self.force_at_zero[:] = data.actuator_force
+            data.act[:] = 1.0
+            data.ctrl[:] = 1.0
+            mujoco.mj_fwdActuation(m, data)
+            np.subtract(data.actuator_force, self.force_at_zero, out=self.force_per_unit)
+        finally:
+            m.opt.disableflags = flags
         data.act[:] = self._act_saved
         data.ctrl[:] = self._ctrl_saved
         if self.horizon_s > 0.0:
@@ -200,6 +208,7 @@ class ActivationDynamics:
         """Activation after the interval with constant excitation ``u`` (rows of ``u`` are evaluated
         together): MuJoCo's Euler recursion of its activation dynamics, step by step, since tau
         depends on the activation as it rises or falls."""
+        u_free = u                                  # an actuator without a state: its control, any range
         u = np.minimum(np.maximum(u, 0.0), 1.0)
         a = np.empty(u.shape)
         a[...] = a0
@@ -229,7 +238,7 @@ class ActivationDynamics:
             d *= t**steps
             np.add(u, d, out=a)
             np.subtract(a, u, out=d)
-        return np.where(self.has_state, a, u)
+        return np.where(self.has_state, a, u_free)
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = np.empty((2, len(u_lo)))

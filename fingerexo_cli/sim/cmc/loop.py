@@ -64,10 +64,13 @@ class Trajectory:
 
 
 def excitation_limits(built: BuiltModel, bounds: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
-    """Per-muscle excitation bounds: the actuator's ctrlrange narrowed by the spec's bounds."""
+    """Per-actuator control bounds: the actuator's ctrlrange narrowed by the spec's bounds. Without a
+    ctrlrange: [0, 1] for an actuator with activation dynamics (a muscle's excitation), [-1, 1] for one
+    without (a motor's unit command, either direction)."""
     m = built.model
     ids = built.muscle_ids
-    lo = np.where(m.actuator_ctrllimited[ids] > 0, m.actuator_ctrlrange[ids, 0], 0.0)
+    stateless = m.actuator_dyntype[ids] == int(mujoco.mjtDyn.mjDYN_NONE)
+    lo = np.where(m.actuator_ctrllimited[ids] > 0, m.actuator_ctrlrange[ids, 0], np.where(stateless, -1.0, 0.0))
     hi = np.where(m.actuator_ctrllimited[ids] > 0, m.actuator_ctrlrange[ids, 1], 1.0)
     for k, i in enumerate(ids):
         name = built.actuator_names[i]

@@ -39,6 +39,7 @@ No MuJoCo here.
 
 from __future__ import annotations
 
+import signal
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000, adaptive_rho_interval=25,
                      warm_starting=True, adaptive_rho=True, check_termination=10)
 SOLVED = {"solved", "solved inaccurate"}
+OSQP_SIGINT = int(osqp.SolverStatus.OSQP_SIGINT)
 # ADMM that runs out of iterations has a usable point when the constraints are met: with the slow
 # target any activation inside its bounds is feasible (the tracking rows are soft, e absorbs the
 # rest), so the iterate clipped to the bounds is used; with the fast target only if the primal
@@ -142,6 +144,8 @@ class TrackingQP:
                                     y=np.concatenate([np.where(free, 0.0, -grad), -nu, np.where(self._hard, nu, 0.0)]))
             self._warm = None
         result = self._solver.solve(raise_error=False)
+        if result.info.status_val == OSQP_SIGINT:
+            result = self._after_ctrl_c()
         status = str(result.info.status)
         finite = result.x is not None and np.all(np.isfinite(result.x))
         suboptimal = finite and status == "maximum iterations reached" and (
@@ -156,6 +160,17 @@ class TrackingQP:
         self._at_hi = (x >= x_hi - band) & ~self._at_lo
         error = rhs - gain @ x
         return QPResult(x=x, error=error, status=status, ok=True, suboptimal=suboptimal)
+
+    def _after_ctrl_c(self):
+        """OSQP catches a Ctrl-C that lands in its solve and returns 'interrupted': hand the signal to
+        this process's own SIGINT handler (KeyboardInterrupt, a batch's clean stop, or ignored in a
+        pool worker), then solve again if that handler lets the program go on."""
+        handler = signal.getsignal(signal.SIGINT)
+        if callable(handler):
+            handler(signal.SIGINT, None)
+        elif handler == signal.SIG_DFL:
+            raise KeyboardInterrupt
+        return self._solver.solve(raise_error=False)
 
     def _active_set_step(self, g_hat, r_hat, scale, x_lo, x_hi, weights, cost) -> np.ndarray | None:
         """The exact solution with the previous step's active set, or None where it is not certified

@@ -220,6 +220,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     runner_up, distinguishable = None, True
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
+    finished = False
     try:
         for step in range(max_effects):
             screened = [s for s in screen(ctx, effects)
@@ -262,9 +263,10 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                 steps.append({"step": step + 2, "best": None, "significant": False,
                               "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
                 break
+        finished = True
     finally:
         ctx.residual = residual_backup
-        pool.close()
+        pool.close() if finished else pool.kill()
     return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
                      {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma)
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,18 +37,12 @@ from fingerexo_cli.workflows.fidelity.optimise import (PathProblem, Target, bloc
                                              make_parameters, path_elements, solve, write_back)
 from fingerexo_cli.workflows.fidelity.polyfit import PolyFit, fit_polynomial
 from fingerexo_cli.model.index import named
+from fingerexo_cli.io.store import claimed_folder, write_text
 
 CHECK_SPAN_DEG = (0.0, 90.0)  # [ASSUMED] a blank-angle check is compared with the mean over 0-90 deg
 AT_BOUND_MM = 0.01          # a parameter within 0.01 mm of its bound is reported "at_bound" (the barrier stays inside)
 
 
-def _atomic_write(path: Path, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
 
 
 def rows_to_csv(rows: list[dict]) -> str:
@@ -70,10 +63,10 @@ def moment_arm_tables(model_path: Path, out: Path, joint: str | None = None,
     if step_deg <= 0:
         raise SpecError(f"--step {step_deg}: must be positive (degrees)")
     rows = sweep(model, [joint] if joint else None, step_deg, source=f"model:{Path(model_path).name}")
-    out = Path(out)
-    csv_path = _atomic_write(out / "moment_arms.csv", rows_to_csv(rows))
-    png_path = plots.plot_sweep(rows, out / "moment_arms.png",
-                                f"{Path(model_path).name}: moment arm = -dL/dq (one joint swept, others at 0)")
+    with claimed_folder(out, "moment-arms") as out:
+        csv_path = write_text(out / "moment_arms.csv", rows_to_csv(rows))
+        png_path = plots.plot_sweep(rows, out / "moment_arms.png",
+                                    f"{Path(model_path).name}: moment arm = -dL/dq (one joint swept, others at 0)")
     return [csv_path, png_path]
 
 
@@ -293,8 +286,7 @@ def _write_fitted_model(cfg: FitConfig, config_path: Path, out: Path, problem, r
         xml = spec.to_xml()
     except Exception as exc:
         raise ModelError(f"{cfg.model}: cannot write the optimised model: {one_line(exc)}") from None
-    out.mkdir(parents=True, exist_ok=True)
-    model_path = _atomic_write(out / name, header + xml)
+    model_path = write_text(out / name, header + xml)
     saved = load_model(model_path)
     ev_saved = MomentArmEvaluator(saved)
     saved_diff = max(float(np.max(np.abs(ev_saved.moment_arms_mm(t.joint, a) - ev1.moment_arms_mm(t.joint, a))))
@@ -308,86 +300,87 @@ def fit_moment_arms(config_path: Path, out: Path) -> FitOutcome:
     config_path = Path(config_path)
     out = Path(out)
     cfg, model, actuators, points = check_fit(config_path)
+    with claimed_folder(out, "fit-moment-arms") as out:
 
-    # 1-2. data and their second-order fits (Table 1, Fig. 4)
-    curves, checks = split_curves_and_checks(points)
-    fits = {key: fit_polynomial(c.angles_deg, c.moment_arms_mm) for key, c in curves.items()}
-    targets = _targets(cfg, config_path, curves, fits, actuators)
+        # 1-2. data and their second-order fits (Table 1, Fig. 4)
+        curves, checks = split_curves_and_checks(points)
+        fits = {key: fit_polynomial(c.angles_deg, c.moment_arms_mm) for key, c in curves.items()}
+        targets = _targets(cfg, config_path, curves, fits, actuators)
 
-    # 3. Eq. (2)
-    sites, geoms = _path_objects(cfg, model, actuators)
-    params = make_parameters(model, sites, geoms, cfg.eps_point_mm, cfg.eps_wrap_pos_mm, cfg.eps_radius_frac)
-    if not params:
-        raise SpecError(f"{config_path}: nothing to optimise: no path sites or wraps at the fitted joints, "
-                        f"or every eps is 0")
-    fitted_tendons = [actuators[m].tendon_id for m in cfg.muscles]
-    model0 = load_model(cfg.model)            # untouched copy for the 'before' sweeps and Fig. 7
-    problem = PathProblem(model, targets, params, fitted_tendons, cfg.clearance_mm)
-    z0 = np.zeros(len(params))
-    before = block_rmse(problem, z0)
-    result = solve(problem, max_iter=cfg.max_iter)
-    after = block_rmse(problem, result.z_mm)
-    problem.apply(result.z_mm)
+        # 3. Eq. (2)
+        sites, geoms = _path_objects(cfg, model, actuators)
+        params = make_parameters(model, sites, geoms, cfg.eps_point_mm, cfg.eps_wrap_pos_mm, cfg.eps_radius_frac)
+        if not params:
+            raise SpecError(f"{config_path}: nothing to optimise: no path sites or wraps at the fitted joints, "
+                            f"or every eps is 0")
+        fitted_tendons = [actuators[m].tendon_id for m in cfg.muscles]
+        model0 = load_model(cfg.model)            # untouched copy for the 'before' sweeps and Fig. 7
+        problem = PathProblem(model, targets, params, fitted_tendons, cfg.clearance_mm)
+        z0 = np.zeros(len(params))
+        before = block_rmse(problem, z0)
+        result = solve(problem, max_iter=cfg.max_iter)
+        after = block_rmse(problem, result.z_mm)
+        problem.apply(result.z_mm)
 
-    # the model before/after at the data points, the checks, and everything not fitted
-    ev0, ev1 = MomentArmEvaluator(model0), MomentArmEvaluator(model)
-    blocks = _fit_blocks(cfg, targets, curves, before, after, ev0, ev1)
-    check_rows = _check_rows(cfg, checks, actuators, ev0, ev1, model0, model)
-    other_changes = _unfitted_changes(cfg, targets, actuators, model, ev0, ev1)
+        # the model before/after at the data points, the checks, and everything not fitted
+        ev0, ev1 = MomentArmEvaluator(model0), MomentArmEvaluator(model)
+        blocks = _fit_blocks(cfg, targets, curves, before, after, ev0, ev1)
+        check_rows = _check_rows(cfg, checks, actuators, ev0, ev1, model0, model)
+        other_changes = _unfitted_changes(cfg, targets, actuators, model, ev0, ev1)
 
-    # 4. write the optimised model through MjSpec
-    model_path, saved, changed, length_shift, saved_diff = _write_fitted_model(
-        cfg, config_path, out, problem, result, actuators, model0, model, ev1, targets)
+        # 4. write the optimised model through MjSpec
+        model_path, saved, changed, length_shift, saved_diff = _write_fitted_model(
+            cfg, config_path, out, problem, result, actuators, model0, model, ev1, targets)
 
-    eps = np.array([p.eps_mm for p in params])
-    parameters = [{
-        "name": p.name, "object": p.obj, "kind": p.kind, "axis": "xyz"[p.axis] if p.kind != "geom_radius" else None,
-        "used_by": list(p.used_by), "before_m": p.x0_m, "after_m": p.x0_m + z / 1000.0, "change_mm": float(z),
-        "bound_mm": [-p.eps_mm, p.eps_mm], "at_bound": bool(abs(z) >= p.eps_mm - AT_BOUND_MM),
-    } for p, z in zip(params, result.z_mm)]
-    muscles_report = {}
-    for b in blocks:
-        entry = muscles_report.setdefault(b["muscle"], {"joints": {}, "parameters": [
-            p.name for p in params if b["muscle"] in p.used_by]})
-        entry["joints"][b["joint"]] = {k: v for k, v in b.items() if k not in ("muscle", "joint")}
-    report = {
-        "config": str(config_path), "model": str(cfg.model), "optimised_model": str(model_path),
-        "equation": "J(X) = sum_muscles sum_joints sum_angles (r_mod - r_exp)^2, -eps <= X - X0 <= eps (Eq. 2)",
-        "settings": cfg.model_dump(mode="json"),
-        "data_fits": [{"muscle": k[0], "joint": k[1], "sources": list(curves[k].sources), **f.summary()}
-                      for k, f in fits.items()],
-        "checks": check_rows,
-        "muscles": muscles_report,
-        "parameters": parameters,
-        "n_parameters_at_bound": int(sum(p["at_bound"] for p in parameters)),
-        "bounds_respected": bool(np.all(np.abs(result.z_mm) <= eps + 1e-9)),
-        "clearance_respected": result.clearance_respected,
-        "conditioning": {"before": result.conditioning_before, "after": result.conditioning_after,
-                         "units": "mm of moment arm per mm of parameter (residual Jacobian dr/dz)"},
-        "wrap_clearance_mm": {"min_before": result.min_clearance_before_mm,
-                              "min_after": result.min_clearance_after_mm,
-                              "lower_bound": float(np.min(result.clearance_lower_mm)) if result.clearance_lower_mm.size
-                              else None,
-                              "pairs": [f"{p.site} next to {p.geom}" for p in problem.pairs]},
-        "optimiser": {"method": "scipy trust-constr (interior point)", "status": result.status,
-                      "message": result.message, "iterations": result.nit, "model_evaluations": result.nfev,
-                      "objective_before_mm2": result.objective_before, "objective_after_mm2": result.objective_after,
-                      "wall_s": result.wall_s},
-        "unfitted_moment_arm_changes": other_changes,
-        "path_length_at_operating_posture": length_shift,
-        "saved_model_max_moment_arm_diff_mm": saved_diff,
-    }
+        eps = np.array([p.eps_mm for p in params])
+        parameters = [{
+            "name": p.name, "object": p.obj, "kind": p.kind, "axis": "xyz"[p.axis] if p.kind != "geom_radius" else None,
+            "used_by": list(p.used_by), "before_m": p.x0_m, "after_m": p.x0_m + z / 1000.0, "change_mm": float(z),
+            "bound_mm": [-p.eps_mm, p.eps_mm], "at_bound": bool(abs(z) >= p.eps_mm - AT_BOUND_MM),
+        } for p, z in zip(params, result.z_mm)]
+        muscles_report = {}
+        for b in blocks:
+            entry = muscles_report.setdefault(b["muscle"], {"joints": {}, "parameters": [
+                p.name for p in params if b["muscle"] in p.used_by]})
+            entry["joints"][b["joint"]] = {k: v for k, v in b.items() if k not in ("muscle", "joint")}
+        report = {
+            "config": str(config_path), "model": str(cfg.model), "optimised_model": str(model_path),
+            "equation": "J(X) = sum_muscles sum_joints sum_angles (r_mod - r_exp)^2, -eps <= X - X0 <= eps (Eq. 2)",
+            "settings": cfg.model_dump(mode="json"),
+            "data_fits": [{"muscle": k[0], "joint": k[1], "sources": list(curves[k].sources), **f.summary()}
+                          for k, f in fits.items()],
+            "checks": check_rows,
+            "muscles": muscles_report,
+            "parameters": parameters,
+            "n_parameters_at_bound": int(sum(p["at_bound"] for p in parameters)),
+            "bounds_respected": bool(np.all(np.abs(result.z_mm) <= eps + 1e-9)),
+            "clearance_respected": result.clearance_respected,
+            "conditioning": {"before": result.conditioning_before, "after": result.conditioning_after,
+                             "units": "mm of moment arm per mm of parameter (residual Jacobian dr/dz)"},
+            "wrap_clearance_mm": {"min_before": result.min_clearance_before_mm,
+                                  "min_after": result.min_clearance_after_mm,
+                                  "lower_bound": float(np.min(result.clearance_lower_mm)) if result.clearance_lower_mm.size
+                                  else None,
+                                  "pairs": [f"{p.site} next to {p.geom}" for p in problem.pairs]},
+            "optimiser": {"method": "scipy trust-constr (interior point)", "status": result.status,
+                          "message": result.message, "iterations": result.nit, "model_evaluations": result.nfev,
+                          "objective_before_mm2": result.objective_before, "objective_after_mm2": result.objective_after,
+                          "wall_s": result.wall_s},
+            "unfitted_moment_arm_changes": other_changes,
+            "path_length_at_operating_posture": length_shift,
+            "saved_model_max_moment_arm_diff_mm": saved_diff,
+        }
 
-    files = {"model": model_path,
-             "data_fits_png": plots.plot_data_fits({(t.muscle, t.joint): curves[(t.muscle, t.joint)] for t in targets},
-                                                   fits, checks, out / "data_fits.png"),
-             "moment_arms_png": plots.plot_before_after(blocks, out / "moment_arms_before_after.png"),
-             "paths_png": plots.plot_paths(model0, saved, [actuators[m].tendon for m in cfg.muscles],
-                                           [{"mcp": 0.0, "pip": 0.0, "dip": 0.0},
-                                            operating_posture(cfg)], out / "paths_before_after.png")}
-    run_time = time.perf_counter() - start
-    report["run_time_s"] = run_time
-    files["report"] = _atomic_write(out / "report.json", json.dumps(report, indent=2, default=str))
-    summary = [{"muscle": b["muscle"], "joint": b["joint"], "rmse_before_mm": b["rmse_before_mm"],
-                "rmse_after_mm": b["rmse_after_mm"]} for b in blocks]
-    return FitOutcome(summary, run_time, result.wall_s, result.nfev, files, report)
+        files = {"model": model_path,
+                 "data_fits_png": plots.plot_data_fits({(t.muscle, t.joint): curves[(t.muscle, t.joint)] for t in targets},
+                                                       fits, checks, out / "data_fits.png"),
+                 "moment_arms_png": plots.plot_before_after(blocks, out / "moment_arms_before_after.png"),
+                 "paths_png": plots.plot_paths(model0, saved, [actuators[m].tendon for m in cfg.muscles],
+                                               [{"mcp": 0.0, "pip": 0.0, "dip": 0.0},
+                                                operating_posture(cfg)], out / "paths_before_after.png")}
+        run_time = time.perf_counter() - start
+        report["run_time_s"] = run_time
+        files["report"] = write_text(out / "report.json", json.dumps(report, indent=2, default=str))
+        summary = [{"muscle": b["muscle"], "joint": b["joint"], "rmse_before_mm": b["rmse_before_mm"],
+                    "rmse_after_mm": b["rmse_after_mm"]} for b in blocks]
+        return FitOutcome(summary, run_time, result.wall_s, result.nfev, files, report)

@@ -210,3 +210,53 @@ def test_fixed_variables_and_too_few_free_variables():
     qp._at_lo, qp._at_hi = np.r_[np.ones(8, bool), np.zeros(2, bool)], np.zeros(10, bool)
     qp.solve(gain, rhs, lo, hi, weights, cost)
     assert qp.stats == {"active_set": 0, "osqp": 1}
+
+
+class _InterruptedOnce:
+    """OSQP's own reply when a Ctrl-C lands inside its solve (status OSQP_SIGINT), then the real solver."""
+
+    def __init__(self, solver):
+        self._solver, self.calls = solver, 0
+
+    def __getattr__(self, name):
+        return getattr(self._solver, name)
+
+    def solve(self, **kw):
+        self.calls += 1
+        if self.calls == 1:
+            class Info:
+                status_val, status = qp_module.OSQP_SIGINT, "interrupted"
+            return type("Result", (), {"info": Info, "x": None})()
+        return self._solver.solve(**kw)
+
+
+def _interrupted_qp():
+    qp = TrackingQP(3, 1, fast=True, active_set=False)
+    qp._solver = _InterruptedOnce(qp._solver)
+    return qp, (np.array([[1.0, 1.0, 1.0]]), np.array([0.9]), np.zeros(3), np.ones(3), np.ones(1), np.ones(3))
+
+
+def test_a_ctrl_c_that_osqp_caught_is_raised_as_keyboard_interrupt():
+    import signal
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        qp, args = _interrupted_qp()
+        with pytest.raises(KeyboardInterrupt):
+            qp.solve(*args)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("handler", ["ignored", "clean stop"])
+def test_a_ctrl_c_that_osqp_caught_goes_to_the_process_handler_and_the_qp_is_solved(handler):
+    import signal
+    asked = []
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN if handler == "ignored" else
+                             (lambda signum, frame: asked.append(signum)))
+    try:
+        qp, args = _interrupted_qp()
+        result = qp.solve(*args)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert result.ok and np.isclose(result.x.sum(), 0.9, atol=1e-6)
+    assert asked == ([] if handler == "ignored" else [signal.SIGINT])
