@@ -33,6 +33,8 @@ CASES = [
     ("shorter-than-an-interval", "run", "t.yaml", MODEL + "trajectory: {duration_s: 0.001}\n",
      "shorter than one control interval"),
     ("unknown-exotendon", "run", "t.yaml", MODEL + "exotendons: [FOO]\n", "'exotendons': unknown actuator 'FOO'"),
+    ("untracked-aggregate", "run", "t.yaml", MODEL + "aggregate_joints: [exo_mid]\n",
+     "'aggregate_joints': ['exo_mid'] are not tracked"),
     ("study-string-number", "sweep", "s.yaml", STUDY + 'sweep: {parameters: {k1: ["750"]}}\n', "k1"),
     ("study-duplicate-key", "sweep", "s.yaml", STUDY + "series: none\nseries: full\n", "duplicate key 'series'"),
     ("study-negative-weight", "sweep", "s.yaml", STUDY + "sweep: {parameters: {cmc.weights.mcp: [-1]}}\n",

@@ -186,6 +186,10 @@ def check_trial_against_model(trial: TrialSpec, source: str) -> None:
     missing = [j for j in trial.cmc.weights if j not in joints]
     if missing:
         raise SpecError(f"{source}: field 'cmc.weights': joints {missing} have no reference trajectory")
+    untracked = [j for j in trial.aggregate_joints or [] if j not in trial.cmc.weights]
+    if untracked:
+        raise SpecError(f"{source}: field 'aggregate_joints': {untracked} are not tracked; tracked joints: "
+                        f"{', '.join(trial.cmc.weights)}")
 
 
 def load_study(path: Path | str) -> StudyPlan:

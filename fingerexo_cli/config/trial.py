@@ -178,6 +178,10 @@ class TrialSpec(Strict):
     exotendons: list[str] = Field(default_factory=lambda: list(EXOTENDONS),
                                   description="actuators that belong to the device (the rest are muscles)")
     device: DeviceSpec | None = Field(None, description="device controller for the exotendons (default: CMC)")
+    aggregate_joints: list[str] | None = Field(
+        None, description="tracked joints that finger_angle_error_deg (Eq. 4, their mean RMS error) and "
+                          "worst_joint_rms_deg summarise (default: the primary tracked joints, weight >= "
+                          "cmc.primary_weight); rms_deg_<joint> is reported for every tracked joint")
     seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
 
     @field_validator("design")

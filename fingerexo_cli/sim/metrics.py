@@ -40,10 +40,11 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     rms = _rms(err_deg)
     for j, value in zip(traj.tracked, rms):
         out[f"rms_deg_{j}"] = float(value)
-    primary_idx = [traj.tracked.index(j) for j in traj.primary]
-    out["finger_angle_error_deg"] = float(np.mean(rms[primary_idx])) if primary_idx else float("nan")
+    named = built.trial.aggregate_joints if built.trial is not None else None
+    summarised = [traj.tracked.index(j) for j in (traj.primary if named is None else named)]
+    out["finger_angle_error_deg"] = float(np.mean(rms[summarised])) if summarised else float("nan")
     # the worst tracked joint: a mean over many joints (a hand's) can hide one that tracks badly
-    out["worst_joint_rms_deg"] = float(np.max(rms[primary_idx])) if primary_idx else float("nan")
+    out["worst_joint_rms_deg"] = float(np.max(rms[summarised])) if summarised else float("nan")
 
     exo = [j for j in EXO_JOINTS if j in built.joint_names]
     if exo:
