@@ -1,16 +1,22 @@
-"""CMC speed on the healthy trial: wall seconds per simulated second, control steps per second, and
-where the time goes (MuJoCo stepping, the QP, the linearisation, the rest of the loop), with how many
-QPs the certified active-set step solved and how many went to OSQP.
+"""CMC speed per model and QP solver, side by side in one run: wall seconds per simulated second, where
+the time goes (MuJoCo stepping, the QP, the linearisation, the rest of the loop), the tracking error,
+and each solver's accuracy on the same QPs.
 
-    python benchmarks/bench_cmc.py [--repeats 5] [--no-compare]
+    python benchmarks/bench_cmc.py [--config TRIAL.yaml ...] [--solver NAME ...] [--repeats 3]
 
-By default each repeat also runs the trial with the active-set step turned off (OSQP solves every
-QP), interleaved with the default runs so that both see the same machine load; the best of the
-repeats is reported for each. On a shared machine compare the two columns, not runs of this script.
+Default configs: the finger's healthy trial and MyoSuite's full hand (configs/examples/myohand_index.yaml,
+where ../shared/ is beside the checkout). Default solvers: ``active_set`` (the certified active-set
+step, OSQP where it is not certified: the package default), ``osqp`` (OSQP every step) and every other
+solver qpsolvers finds installed (DAQP with ``pip install daqp``). The runs of all (config, solver)
+pairs are interleaved, so that they see the same machine load; the best of the repeats is reported.
+On a shared machine compare the columns of one run, not runs of this script.
 
-Targets (the core engine's): <= 0.05 s wall per simulated second on a 2-core machine; loop overhead
-(linearisation + rest) <= 2x the MuJoCo + QP time. Reference: OpenSim 4.6 CMC on arm26 takes ~46 s per
-simulated second here.
+Accuracy: every QP of the first config's trial is recorded and solved again by each solver; the table
+gives the largest difference in any QP variable (activation, reserve torque) from OSQP run to 1e-10
+with polishing.
+
+Targets: <= 0.05 s wall per simulated second for the finger on a 2-core machine; the hand at <= 2x the
+finger's wall time per simulated second.
 """
 
 from __future__ import annotations
@@ -20,74 +26,110 @@ from pathlib import Path
 
 import numpy as np
 
-from fingerexo_cli.sim.cmc import qp as qp_module
-from fingerexo_cli.sim.cmc.loop import run_cmc
-from fingerexo_cli.model.build import build_model
-from fingerexo_cli.sim.reference import reference_from_spec
 from fingerexo_cli.batch.plan import load_trial
+from fingerexo_cli.model.build import build_model
+from fingerexo_cli.sim.cmc import loop as loop_module
+from fingerexo_cli.sim.cmc.loop import run_cmc
+from fingerexo_cli.sim.cmc.qp import TrackingQP, installed_solvers, make_qp
+from fingerexo_cli.sim.reference import reference_from_spec
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "healthy.yaml"
-VARIANTS = {"active set + OSQP": True, "OSQP only": False}
+ROOT = Path(__file__).resolve().parents[1]
+FINGER = ROOT / "configs" / "healthy.yaml"
+HAND = ROOT / "configs" / "examples" / "myohand_index.yaml"
+HAND_MODEL = ROOT.parent / "shared" / "external" / "myo_sim" / "hand" / "myohand.xml"
 
 
-def _run(built, spec, reference, active_set: bool) -> dict:
-    saved = qp_module.ACTIVE_SET
-    qp_module.ACTIVE_SET = active_set
-    try:
-        traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds)
-    finally:
-        qp_module.ACTIVE_SET = saved
+def _prepare(config: Path, solver: str):
+    spec = load_trial(config, [f"cmc.solver={solver}"])
+    built = build_model(spec)
+    return built, built.trial, reference_from_spec(built.trial.trajectory)
+
+
+def _run(prepared) -> dict:
+    built, spec, reference = prepared
+    traj = run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds)
     assert traj.status == "ok", traj.reason
     err = traj.qpos[:, traj.tracked_qpos] - traj.q_ref
     rms = np.rad2deg(np.sqrt(np.mean(err**2, axis=0)))
     return dict(wall=traj.wall_s, timing=traj.extras["timing_s"], rms=dict(zip(traj.tracked, rms)),
-                fast=int(traj.extras["qp_active_set_steps"]), osqp=int(traj.extras["qp_osqp_steps"]))
+                sim_s=spec.trajectory.duration_s, steps=len(traj.time_s))
+
+
+def _recorded_qps(config: Path) -> tuple[list[tuple], dict]:
+    """The QPs one trial solves (arguments of every solve), and the QP's shape."""
+    built, spec, reference = _prepare(config, "active_set")
+    calls, shape = [], {}
+    real = loop_module.make_qp
+
+    def recording(solver, n_x, n_t, fast=False, hard=None):
+        qp = real(solver, n_x, n_t, fast=fast, hard=hard)
+        shape.update(n_x=n_x, n_t=n_t, fast=fast, hard=hard)
+        solve = qp.solve
+
+        def record(*args):
+            calls.append(tuple(np.array(a, copy=True) for a in args))
+            return solve(*args)
+        qp.solve = record
+        return qp
+    loop_module.make_qp = recording
+    try:
+        run_cmc(built, spec.cmc, reference, spec.trajectory.duration_s, spec.excitation_bounds)
+    finally:
+        loop_module.make_qp = real
+    return calls, shape
+
+
+def _accuracy(calls: list[tuple], shape: dict, solver: str) -> float:
+    """Largest |x - x_ref| over the recorded QPs, x_ref from OSQP at 1e-10 (polished), solved in sequence
+    as the loop does (warm starts and active sets carried from step to step)."""
+    reference = TrackingQP(shape["n_x"], shape["n_t"], fast=shape["fast"], hard=shape["hard"], active_set=False)
+    reference._solver.update_settings(eps_abs=1e-10, eps_rel=1e-10, max_iter=200000)
+    qp = make_qp(solver, shape["n_x"], shape["n_t"], fast=shape["fast"], hard=shape["hard"])
+    worst = 0.0
+    for args in calls:
+        x_ref, x = reference.solve(*args), qp.solve(*args)
+        if x_ref.ok and x.ok:
+            worst = max(worst, float(np.max(np.abs(x.x - x_ref.x))))
+    return worst
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--no-compare", action="store_true", help="skip the OSQP-only runs")
+    parser.add_argument("--config", type=Path, action="append", help="trial YAML (repeatable)")
+    parser.add_argument("--solver", action="append", help="cmc.solver (repeatable; default: every installed)")
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    spec = load_trial(CONFIG)
-    built = build_model(spec)
-    spec = built.trial
-    reference = reference_from_spec(spec.trajectory)
-    variants = {k: v for k, v in VARIANTS.items() if v or not args.no_compare}
-    runs: dict[str, list[dict]] = {name: [] for name in variants}
+    configs = args.config or [FINGER] + ([HAND] if HAND_MODEL.is_file() else [])
+    solvers = args.solver or installed_solvers()
+    pairs = [(c, s) for c in configs for s in solvers]
+    prepared = {pair: _prepare(*pair) for pair in pairs}
+    runs: dict[tuple, list[dict]] = {pair: [] for pair in pairs}
     for _ in range(args.repeats):
-        for name, active_set in variants.items():
-            runs[name].append(_run(built, spec, reference, active_set))
-    best = {name: min(rows, key=lambda r: r["wall"]) for name, rows in runs.items()}
+        for pair in pairs:
+            runs[pair].append(_run(prepared[pair]))
+    best = {pair: min(rows, key=lambda r: r["wall"]) for pair, rows in runs.items()}
+    calls, shape = _recorded_qps(configs[0])
+    accuracy = {s: _accuracy(calls, shape, s) for s in solvers}
 
-    sim_s = spec.trajectory.duration_s
-    steps = sim_s / spec.cmc.interval_s
-    print(f"healthy trial, {sim_s:g} s simulated, {steps:.0f} control steps of {1000 * spec.cmc.interval_s:g} ms, "
-          f"best of {args.repeats} (variants interleaved)")
-    names = list(best)
-    print(f"{'quantity':46s}" + "".join(f"{n:>20s}" for n in names))
+    print(f"CMC per model and QP solver, best of {args.repeats} (all runs interleaved)")
+    labels = [f"{c.stem}/{s}" for c, s in pairs]
+    width = max(22, max(len(label) for label in labels) + 2)
+    print(f"{'quantity':44s}" + "".join(f"{label:>{width}s}" for label in labels))
 
-    def row(label, fn, fmt, note=""):
-        print(f"{label:46s}" + "".join(f"{fn(best[n]):>20{fmt}}" for n in names) + (f"   {note}" if note else ""))
+    def row(label, fn, fmt):
+        print(f"{label:44s}" + "".join(f"{fn(best[p], p):>{width}{fmt}}" for p in pairs))
 
-    def share(i):
-        return lambda r: r["timing"][i] / r["wall"]
-
-    row("wall s per simulated s", lambda r: r["wall"] / sim_s, ".4f", "(target <= 0.05)")
-    row("control steps per second", lambda r: steps / r["wall"], ".0f")
-    row("share in MuJoCo (mj_step1/2, mj_step)", share(0), ".1%")
-    row("share in the QP (active-set step / OSQP)", share(1), ".1%")
-    row("share in the linearisation (MuJoCo + NumPy)", share(2), ".1%")
-    row("share in the rest of the loop", share(3), ".1%")
-    row("overhead / (MuJoCo + QP)", lambda r: (r["timing"][2] + r["timing"][3]) / (r["timing"][0] + r["timing"][1]),
-        ".2f", "(target <= 2)")
-    row("QPs solved by the certified active-set step", lambda r: r["fast"], "d")
-    row("QPs solved by OSQP", lambda r: r["osqp"], "d")
-    row("share of QPs by the active-set step", lambda r: r["fast"] / (r["fast"] + r["osqp"]), ".1%")
-    row("QP time per control step (ms)", lambda r: 1e3 * r["timing"][1] / steps, ".3f")
-    for joint in ("mcp", "pip", "dip"):
-        row(f"RMS tracking error {joint} (deg)", lambda r, j=joint: r["rms"][j], ".3f")
-    row("speed-up over OpenSim CMC (46 s per sim s)", lambda r: 46.0 / (r["wall"] / sim_s), ".0f")
+    row("wall s per simulated s", lambda r, p: r["wall"] / r["sim_s"], ".4f")
+    base = {s: best[(configs[0], s)]["wall"] / best[(configs[0], s)]["sim_s"] for s in solvers}
+    row(f"x {configs[0].stem} with the same solver", lambda r, p: r["wall"] / r["sim_s"] / base[p[1]], ".2f")
+    row(f"x {configs[0].stem}/{solvers[0]}", lambda r, p: r["wall"] / r["sim_s"] / base[solvers[0]], ".2f")
+    for k, part in enumerate(("MuJoCo (mj_step1/2)", "QP", "linearisation", "rest of the loop")):
+        row(f"  share in {part}", lambda r, p, k=k: r["timing"][k] / r["wall"], ".1%")
+    row("  QP time per control step (ms)", lambda r, p: 1e3 * r["timing"][1] / r["steps"], ".3f")
+    row("worst joint RMS tracking error (deg)", lambda r, p: max(r["rms"].values()), ".3f")
+    print(f"\nQP accuracy on the {len(calls)} QPs of {configs[0].stem}: largest |x - OSQP at 1e-10| (x: activations, reserve torques)")
+    for s in solvers:
+        print(f"  {s:20s}{accuracy[s]:.2e}")
 
 
 if __name__ == "__main__":

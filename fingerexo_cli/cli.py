@@ -238,7 +238,8 @@ def diagnose(model: Path = typer.Option(DEFAULT_MODEL, "--model", help="MJCF mod
 @app.command()
 @clean_errors
 def export(series: Path = typer.Argument(..., help="series.h5 of a run, sweep or experiment"),
-           to: str = typer.Option("sto", "--to", help="sto (OpenSim storage files) or csv (one table)"),
+           to: str = typer.Option("sto", "--to", help="sto (OpenSim states, controls, forces), mot (OpenSim motion) "
+                                                  "or csv (one table)"),
            case: Optional[str] = typer.Option(None, "--case", help="case id or variant (files holding several)"),
            out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: beside the series)")):
     """Export a stored result's time series as OpenSim .sto files or a CSV table."""

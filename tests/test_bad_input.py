@@ -33,6 +33,8 @@ CASES = [
     ("shorter-than-an-interval", "run", "t.yaml", MODEL + "trajectory: {duration_s: 0.001}\n",
      "shorter than one control interval"),
     ("unknown-exotendon", "run", "t.yaml", MODEL + "exotendons: [FOO]\n", "'exotendons': unknown actuator 'FOO'"),
+    ("unknown-solver", "run", "t.yaml", MODEL + "cmc: {solver: nope}\n",
+     "'cmc.solver': 'nope' is not an installed QP solver; installed: active_set, osqp"),
     ("untracked-aggregate", "run", "t.yaml", MODEL + "aggregate_joints: [exo_mid]\n",
      "'aggregate_joints': ['exo_mid'] are not tracked"),
     ("study-string-number", "sweep", "s.yaml", STUDY + 'sweep: {parameters: {k1: ["750"]}}\n', "k1"),

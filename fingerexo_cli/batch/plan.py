@@ -29,6 +29,7 @@ from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.errors import FingerexoError, SpecError
 from fingerexo_cli.io.opensim import check_motion_file, time_range
 from fingerexo_cli.model.build import build_model
+from fingerexo_cli.sim.cmc.qp import BUILT_IN_SOLVERS, installed_solvers
 from fingerexo_cli.sim.reference import reference_from_spec
 from fingerexo_cli.sim.trial import run_trial
 
@@ -186,6 +187,9 @@ def check_trial_against_model(trial: TrialSpec, source: str) -> None:
     missing = [j for j in trial.cmc.weights if j not in joints]
     if missing:
         raise SpecError(f"{source}: field 'cmc.weights': joints {missing} have no reference trajectory")
+    if trial.cmc.solver not in BUILT_IN_SOLVERS and trial.cmc.solver not in installed_solvers():
+        raise SpecError(f"{source}: field 'cmc.solver': {trial.cmc.solver!r} is not an installed QP solver; "
+                        f"installed: {', '.join(installed_solvers())}")
     untracked = [j for j in trial.aggregate_joints or [] if j not in trial.cmc.weights]
     if untracked:
         raise SpecError(f"{source}: field 'aggregate_joints': {untracked} are not tracked; tracked joints: "

@@ -73,8 +73,9 @@ def describe_exception(exc: BaseException) -> str:
 
 
 def decimate(series: dict[str, np.ndarray], step: int = DECIMATION) -> dict[str, np.ndarray]:
-    """Every ``step``-th sample (first axis is time) of each array."""
-    return {key: np.ascontiguousarray(value[::step]) for key, value in series.items()}
+    """Every ``step``-th sample (first axis is time) of each array; the one-row end state (``final_*``) kept."""
+    return {key: value if key.startswith("final_") else np.ascontiguousarray(value[::step])
+            for key, value in series.items()}
 
 
 def _sigalrm_limit(seconds: float):

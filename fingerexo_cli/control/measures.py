@@ -48,4 +48,4 @@ def effort(time_s: np.ndarray, power_W: np.ndarray, tension_N: np.ndarray,
     return {"device_work_J": float(np.sum(np.maximum(power_W, 0.0)) * dt),
             "device_peak_power_W": float(power_W.max()) if power_W.size else 0.0,
             "device_mean_tension_N": float(np.mean(tension_N.sum(axis=1))) if tension_N.size else 0.0,
-            "patient_mean_excitation": float(np.mean(muscle_excitation))}
+            "patient_mean_excitation": float(np.mean(muscle_excitation)) if muscle_excitation.size else float("nan")}

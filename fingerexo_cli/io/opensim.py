@@ -264,15 +264,15 @@ def write_sto(path: Path | str, time: np.ndarray, columns: dict[str, np.ndarray]
 
 def write_trial_sto(out: Path | str, series: dict[str, np.ndarray], attrs: dict[str, list[str]],
                     model_path: Path | str, reserve_torque_Nm: float) -> list[Path]:
-    """``fingerexo run --sto``: ``states.sto`` (q in degrees for hinge joints and speeds per tracked
-    joint, activation per actuator), ``controls.sto`` (excitation per actuator, reserve controls =
-    torque / optimal torque) and ``actuator_forces.sto`` (tension per actuator, N; reserve torques,
-    N m). Speeds are the time derivative of the sampled angles (the series holds no velocities)."""
+    """``fingerexo run --sto`` / ``export --to sto``: ``states.sto`` (q in degrees for hinge joints and
+    speeds per tracked joint, activation and fibre length (m) per muscle; every interval's start and the
+    end state at the trial's last time), ``controls.sto`` (excitation per actuator, reserve controls =
+    torque / optimal torque) and ``actuator_forces.sto`` (tendon force per actuator, N; joint actuators'
+    torque, N m; reserve torques, N m), one row per control interval. Speeds are the time derivative of
+    the sampled angles (the series holds no velocities)."""
     out = Path(out)
-    time = np.asarray(series["time_s"], dtype=float)
+    time, q, tracked = state_samples(series, attrs)
     kinds = model_joints(model_path)
-    tracked = attrs.get("q_rad", [])
-    q = np.asarray(series["q_rad"], dtype=float).reshape(len(time), len(tracked))
     qd = np.gradient(q, time, axis=0) if len(time) > 1 else np.zeros_like(q)
     states: dict[str, np.ndarray] = {}
     for k, joint in enumerate(tracked):
@@ -281,16 +281,54 @@ def write_trial_sto(out: Path | str, series: dict[str, np.ndarray], attrs: dict[
     for k, joint in enumerate(tracked):
         rotational = kinds.get(joint, "hinge") == "hinge"
         states[f"{joint}_u"] = np.rad2deg(qd[:, k]) if rotational else qd[:, k]
+    for key, suffix in (("activation", "activation"), ("fiber_length_m", "fiber_length")):
+        for k, name in enumerate(attrs.get(key, [])):
+            states[f"{name}.{suffix}"] = _with_end(series, key, k, len(time))
+    n = len(series["time_s"])
+    control_time = np.asarray(series["time_s"], dtype=float)
     actuators = attrs.get("excitation", [])
-    for k, name in enumerate(attrs.get("activation", [])):
-        states[f"{name}.activation"] = series["activation"][:, k]
     reserves = attrs.get("reserve_torque_Nm", [])
-    reserve_torque = np.asarray(series.get("reserve_torque_Nm", np.zeros((len(time), 0))), dtype=float)
+    reserve_torque = np.asarray(series.get("reserve_torque_Nm", np.zeros((n, 0))), dtype=float)
     controls = {name: series["excitation"][:, k] for k, name in enumerate(actuators)}
     forces = {name: series["force_N"][:, k] for k, name in enumerate(attrs.get("force_N", []))}
+    forces.update({name: series["torque_Nm"][:, k] for k, name in enumerate(attrs.get("torque_Nm", []))})
     for k, joint in enumerate(reserves):
         controls[f"reserve_{joint}"] = reserve_torque[:, k] / reserve_torque_Nm
         forces[f"reserve_{joint}"] = reserve_torque[:, k]
+    time_c = control_time
     return [write_sto(out / "states.sto", time, states, "states", in_degrees=True),
-            write_sto(out / "controls.sto", time, controls, "controls", in_degrees=False),
-            write_sto(out / "actuator_forces.sto", time, forces, "ActuatorForces", in_degrees=False)]
+            write_sto(out / "controls.sto", time_c, controls, "controls", in_degrees=False),
+            write_sto(out / "actuator_forces.sto", time_c, forces, "ActuatorForces", in_degrees=False)]
+
+
+def state_samples(series: dict[str, np.ndarray], attrs: dict[str, list[str]]):
+    """``(time_s, q_rad[sample, joint], joints)`` of a stored trial: every interval's start and, where the
+    series has it (``final_*``), the state at the trial's end."""
+    time = np.asarray(series["time_s"], dtype=float)
+    tracked = list(attrs.get("q_rad", []))
+    q = np.asarray(series["q_rad"], dtype=float).reshape(len(time), len(tracked))
+    if "final_time_s" in series and "final_q_rad" in series:
+        end = float(np.ravel(series["final_time_s"])[0])
+        if not len(time) or end > time[-1] + 1e-12:
+            time = np.append(time, end)
+            q = np.vstack([q, np.asarray(series["final_q_rad"], dtype=float).reshape(1, len(tracked))])
+    return time, q, tracked
+
+
+def _with_end(series: dict[str, np.ndarray], key: str, k: int, n_states: int) -> np.ndarray:
+    """Column ``k`` of ``series[key]`` with its end-state value appended where the states have the end row."""
+    values = np.asarray(series[key][:, k], dtype=float)
+    if n_states == len(values) + 1:
+        final = series.get(f"final_{key}")
+        values = np.append(values, np.ravel(final)[k] if final is not None else values[-1] if len(values) else np.nan)
+    return values
+
+
+def write_motion(path: Path | str, series: dict[str, np.ndarray], attrs: dict[str, list[str]],
+                 model_path: Path | str) -> Path:
+    """An OpenSim motion (.mot, inDegrees=yes for hinge joints): the tracked joints' angles at every
+    sample and at the trial's end, the format of OpenSim's inverse kinematics output."""
+    time, q, tracked = state_samples(series, attrs)
+    kinds = model_joints(model_path)
+    columns = {j: (np.rad2deg(q[:, k]) if kinds.get(j, "hinge") == "hinge" else q[:, k]) for k, j in enumerate(tracked)}
+    return write_sto(path, time, columns, Path(path).stem, in_degrees=True)

@@ -195,17 +195,50 @@ def write_series(path: Path, groups: dict[str, tuple[dict[str, np.ndarray], dict
                 ds.attrs["units"] = unit_of(key)
                 if key in attrs:
                     ds.attrs["columns"] = json.dumps(list(attrs[key]))
-            _time_as_scale(group)
+            _label_dimensions(group, attrs)
 
 
-def _time_as_scale(group) -> None:
-    time = group.get("time_s")
-    if not isinstance(time, h5py.Dataset) or time.ndim != 1:
-        return
-    time.make_scale("time_s")
-    for name, ds in group.items():
-        if name != "time_s" and isinstance(ds, h5py.Dataset) and ds.ndim >= 1 and ds.shape[0] == time.shape[0]:
-            ds.dims[0].attach_scale(time)
+# second-axis dimension of each dataset: the names its columns hold (shared where datasets share them)
+LABEL_DIMENSIONS = {"q_rad": "joint", "q_ref_rad": "joint", "final_q_rad": "joint",
+                    "excitation": "actuator", "activation": "actuator", "final_activation": "actuator",
+                    "force_N": "tendon_actuator", "active_force_N": "tendon_actuator",
+                    "fiber_length_m": "muscle", "final_fiber_length_m": "muscle", "torque_Nm": "joint_actuator",
+                    "reserve_torque_Nm": "reserve_joint", "joint_reaction_N": "reaction_joint", "spring_force_N": "spring"}
+AXES = ("x", "y", "z")
+
+
+def _label_dimensions(group, attrs: dict[str, list[str]]) -> None:
+    """HDF5 dimension scales, so that every axis of every dataset is labelled (xarray reads a group in one
+    line): ``time_s`` on the first axis (``final_time_s`` for the one-row end state), the column names on
+    the second (a string dataset per :data:`LABEL_DIMENSIONS` entry), x/y/z on a reaction's third."""
+    time, final_time = group.get("time_s"), group.get("final_time_s")
+    for scale, name in ((time, "time_s"), (final_time, "final_time_s")):
+        if isinstance(scale, h5py.Dataset) and scale.ndim == 1:
+            scale.make_scale(name)
+    labels: dict[str, tuple] = {}
+
+    def label(dim: str, names: list[str]):
+        if dim not in labels:
+            ds = group.create_dataset(dim, data=np.array(names, dtype=h5py.string_dtype()))
+            ds.attrs["label_dimension"] = True
+            ds.make_scale(dim)
+            labels[dim] = (ds, list(names))
+        return labels[dim]
+
+    for name, ds in list(group.items()):
+        if not isinstance(ds, h5py.Dataset) or name in ("time_s", "final_time_s") or ds.ndim == 0:
+            continue
+        first = final_time if name.startswith("final_") else time
+        if isinstance(first, h5py.Dataset) and first.ndim == 1 and ds.shape[0] == first.shape[0]:
+            ds.dims[0].attach_scale(first)
+        names = list(attrs.get(name, []))
+        if ds.ndim >= 2 and len(names) == ds.shape[1]:
+            dim = LABEL_DIMENSIONS.get(name, f"{name}_column")
+            if dim in labels and labels[dim][1] != names:
+                dim = f"{name}_column"
+            ds.dims[1].attach_scale(label(dim, names)[0])
+        if ds.ndim == 3 and ds.shape[2] == len(AXES):
+            ds.dims[2].attach_scale(label("axis", list(AXES))[0])
 
 
 def file_sha256(path: Path | str) -> str:
@@ -229,17 +262,23 @@ def read_series(path: Path) -> dict[str, tuple[dict[str, np.ndarray], dict[str, 
     datasets at the file's root come back as the group ``""``)."""
     groups: dict[str, tuple[dict[str, np.ndarray], dict[str, list[str]]]] = {}
     with h5py.File(path, "r") as f:
-        root = {key: ds for key, ds in f.items() if isinstance(ds, h5py.Dataset)}
+        root = {key: ds for key, ds in f.items() if isinstance(ds, h5py.Dataset) and not _is_label(ds)}
         if root:
             groups[""] = ({key: ds[()] for key, ds in root.items()},
                           {key: json.loads(ds.attrs["columns"]) for key, ds in root.items() if "columns" in ds.attrs})
         for name, group in f.items():
             if not isinstance(group, h5py.Group):
                 continue
-            arrays = {key: ds[()] for key, ds in group.items()}
-            attrs = {key: json.loads(ds.attrs["columns"]) for key, ds in group.items() if "columns" in ds.attrs}
+            data = {key: ds for key, ds in group.items() if not _is_label(ds)}
+            arrays = {key: ds[()] for key, ds in data.items()}
+            attrs = {key: json.loads(ds.attrs["columns"]) for key, ds in data.items() if "columns" in ds.attrs}
             groups[name] = (arrays, attrs)
     return groups
+
+
+def _is_label(ds) -> bool:
+    """A dimension's labels (written by :func:`_label_dimensions`), not a series."""
+    return bool(ds.attrs.get("label_dimension", False))
 
 
 class Journal:

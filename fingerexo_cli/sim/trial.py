@@ -9,6 +9,7 @@ from __future__ import annotations
 import traceback
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from fingerexo_cli.config.trial import TrialSpec
@@ -83,6 +84,24 @@ def make_device(spec: TrialSpec):
         raise SpecError(f"field 'device.gains': {spec.device.controller}: {exc}") from None
 
 
+def _muscle_ids(m: mujoco.MjModel, ids: np.ndarray) -> np.ndarray:
+    """The MuJoCo muscles among actuators ``ids`` (gain type muscle, on a tendon)."""
+    muscle = (m.actuator_gaintype[ids] == int(mujoco.mjtGain.mjGAIN_MUSCLE)) & (
+        m.actuator_trntype[ids] == int(mujoco.mjtTrn.mjTRN_TENDON))
+    return ids[muscle]
+
+
+def fiber_length_m(m: mujoco.MjModel, ids: np.ndarray, actuator_length_m: np.ndarray) -> np.ndarray:
+    """Fibre length of MuJoCo muscles, m, from their actuator length (gear x tendon length). MuJoCo's
+    muscle has a rigid tendon: its optimal length is L0 = (lengthrange[1] - lengthrange[0]) /
+    (range[1] - range[0]) and the normalised length range[0] + (length - lengthrange[0]) / L0, so the
+    fibre length is that times L0 (MuJoCo documentation, "Muscles")."""
+    lr = m.actuator_lengthrange[ids]
+    rng = m.actuator_gainprm[ids, :2]
+    l0 = (lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0])
+    return (rng[:, 0] + (actuator_length_m - lr[:, 0]) / l0) * l0
+
+
 def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):
     """Time series for HDF5: time; q and q_ref per tracked joint; excitation, activation, force per
     actuator; reserve torques; joint reaction forces; spring forces."""
@@ -108,6 +127,19 @@ def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: li
     if turning_ids.size:                      # joint actuators (motors): torque, N m
         series["torque_Nm"] = built.output(traj.actuator_force, turning_ids)
         attrs["torque_Nm"] = [built.actuator_names[i] for i in turning_ids]
+    fibres = _muscle_ids(m, muscles)
+    if fibres.size and replayed:
+        lengths = replayed["tendon_length_m"][:, m.actuator_trnid[fibres, 0]] * m.actuator_gear[fibres, 0]
+        series["fiber_length_m"] = fiber_length_m(m, fibres, lengths)
+        attrs["fiber_length_m"] = [built.actuator_names[i] for i in fibres]
+    if "final_qpos" in traj.extras:           # the state at the trial's end (t_end_s), one row
+        series["final_time_s"] = np.array([traj.t_end_s])
+        series["final_q_rad"] = traj.extras["final_qpos"][traj.tracked_qpos][None, :]
+        series["final_activation"] = np.asarray(traj.extras["final_activation"])[None, :]
+        attrs["final_q_rad"], attrs["final_activation"] = traj.tracked, names
+        if fibres.size:
+            series["final_fiber_length_m"] = fiber_length_m(m, fibres, traj.extras["final_actuator_length"][fibres])[None, :]
+            attrs["final_fiber_length_m"] = attrs["fiber_length_m"]
     if replayed:
         series["joint_reaction_N"] = replayed["joint_reaction_N"]
         attrs["joint_reaction_N"] = joints

@@ -3,8 +3,12 @@ after the fact, for any run, sweep case or experiment variant.
 
 * ``--to sto``: ``states.sto``, ``controls.sto`` and ``actuator_forces.sto``, as ``fingerexo run --sto``
   writes them (the model file and the reserves' optimal torque are read from the folder's manifest);
+* ``--to mot``: ``motion.mot``, the tracked joints' angles (OpenSim's inverse-kinematics format, degrees);
 * ``--to csv``: one table, ``time_s`` then a column ``<dataset>.<name>`` per series column
   (``q_rad.mcp``, ``force_N.TFD``, ...), every sample kept.
+
+Every format keeps every sample, and the states (.sto states, .mot, the CSV's last row) end with the
+state at the trial's last time; controls and forces have one row per control interval.
 
 A file with one trial needs no ``--case``; a sweep's or an experiment's names the group (its case id
 or variant name).
@@ -19,10 +23,10 @@ import numpy as np
 import pandas as pd
 
 from fingerexo_cli.errors import DataError, SpecError
-from fingerexo_cli.io.opensim import write_trial_sto
+from fingerexo_cli.io.opensim import write_motion, write_trial_sto
 from fingerexo_cli.io.store import claimed_folder, read_series, write_csv
 
-FORMATS = ("sto", "csv")
+FORMATS = ("sto", "mot", "csv")
 DEFAULT_RESERVE_TORQUE_NM = 0.001        # the trial spec's default (config.trial.CMCSettings)
 
 
@@ -61,13 +65,23 @@ def table_of(arrays: dict[str, np.ndarray], attrs: dict[str, list[str]]) -> pd.D
     time = np.asarray(arrays["time_s"], dtype=float)
     columns = {"time_s": time}
     for name, values in arrays.items():
-        if name == "time_s":
+        if name == "time_s" or name.startswith("final_"):
             continue
         values = np.asarray(values, dtype=float).reshape(len(time), -1)
         labels = attrs.get(name) or [str(k) for k in range(values.shape[1])]
         for k, label in enumerate(labels):
             columns[f"{name}.{label}"] = values[:, k]
-    return pd.DataFrame(columns)
+    table = pd.DataFrame(columns)
+    if "final_time_s" in arrays:           # the end state as the last row; what has no end value is empty
+        end = {"time_s": float(np.ravel(arrays["final_time_s"])[0])}
+        for name, values in arrays.items():
+            if name.startswith("final_") and name != "final_time_s":
+                base = name.removeprefix("final_")
+                for label, value in zip(attrs.get(name) or [], np.ravel(values)):
+                    end[f"{base}.{label}"] = float(value)
+        if not len(time) or end["time_s"] > time[-1]:
+            table = pd.concat([table, pd.DataFrame([end])], ignore_index=True)
+    return table
 
 
 def export_series(series_path: Path | str, out: Path | str, to: str = "sto", case: str | None = None) -> list[Path]:
@@ -80,7 +94,7 @@ def export_series(series_path: Path | str, out: Path | str, to: str = "sto", cas
     name, (arrays, attrs) = _group(series_path, case)
     if "time_s" not in arrays:
         raise DataError(f"{series_path}: group {name or '/'!r} has no time_s")
-    if to == "sto":
+    if to in ("sto", "mot"):
         trial = _trial_of(series_path)
         model = trial.get("model")
         if not model or not Path(model).is_file():
@@ -89,4 +103,6 @@ def export_series(series_path: Path | str, out: Path | str, to: str = "sto", cas
     with claimed_folder(out, "export") as folder:
         if to == "csv":
             return [write_csv(folder / f"{name or 'trial'}.csv", table_of(arrays, attrs), index=False)]
+        if to == "mot":
+            return [write_motion(folder / "motion.mot", arrays, attrs, model)]
         return write_trial_sto(folder, arrays, attrs, model, reserve)

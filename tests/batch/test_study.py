@@ -11,6 +11,7 @@ from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 
 import h5py
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -380,5 +381,23 @@ def test_the_series_file_describes_itself_and_the_manifest_names_the_model(eight
             assert group["excitation"].attrs["units"] == "1" and group["time_s"].attrs["units"] == "s"
             assert json.loads(group["force_N"].attrs["columns"])[:2] == ["FDSI", "FDPI"]
             assert group["q_rad"].dims[0][0].name.endswith("/time_s")
+            assert [x.decode() for x in group["q_rad"].dims[1][0][()]] == ["mcp", "pip", "dip"]   # labels
+            assert group["joint_reaction_N"].dims[2][0].name.endswith("/axis")
     manifest = json.loads((summary.out_dir / "manifest.json").read_text())
     assert manifest["model_sha256"] == hashlib.sha256((MODELS / "finger_exo.xml").read_bytes()).hexdigest()
+
+
+def test_a_sweep_case_opens_in_xarray_in_one_line(eight):
+    """The README's line: every axis labelled (time, joint and actuator names), the swept values as
+    attributes; the values are the ones h5py reads."""
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    _, summary, reference = eight
+    case = reference["case_id"].iloc[3]
+    ds = xr.open_dataset(summary.out_dir / "series.h5", group=case, engine="h5netcdf")
+    assert ds.attrs["k3"] == reference["k3"].iloc[3]
+    assert list(ds["q_rad"].dims) == ["time_s", "joint"] and list(ds["joint"].values) == ["mcp", "pip", "dip"]
+    assert ds["force_N"].attrs["units"] == "N" and "TFD" in ds["tendon_actuator"].values
+    with h5py.File(summary.out_dir / "series.h5") as f:
+        np.testing.assert_array_equal(ds["q_rad"].sel(joint="pip").values, f[case]["q_rad"][:, 1])
+        np.testing.assert_array_equal(ds["time_s"].values, f[case]["time_s"][()])

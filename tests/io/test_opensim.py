@@ -200,9 +200,11 @@ def test_run_with_sto_writes_states_controls_and_forces(tmp_path):
         excitation = f["excitation"][()]
         reserve = f["reserve_torque_Nm"][()]
         force = f["force_N"][()]
-    assert states.in_degrees and not controls.in_degrees and len(states.time) == 10
+    # the states end at the trial's last time (0.1 s); controls and forces have one row per interval
+    assert states.in_degrees and not controls.in_degrees and len(states.time) == 11 and len(controls.time) == 10
+    assert states.time[-1] == pytest.approx(0.1) and controls.time[-1] == pytest.approx(0.09)
     for k, joint in enumerate(("mcp", "pip", "dip")):
-        np.testing.assert_allclose(states.columns[joint], np.rad2deg(q[:, k]), atol=1e-6)
+        np.testing.assert_allclose(states.columns[joint][:-1], np.rad2deg(q[:, k]), atol=1e-6)
         assert f"{joint}_u" in states.columns
     assert "FDSI.activation" in states.columns
     np.testing.assert_allclose(controls.columns["FDSI"], excitation[:, 0], atol=1e-8)

@@ -30,12 +30,37 @@ def test_a_runs_series_exports_to_sto_files_that_read_back(run_folder, tmp_path)
     assert result.exit_code == 0, result.output
     arrays, attrs = next(iter(read_series(run_folder / "series.h5").values()))
     states = read_storage(tmp_path / "x" / "states.sto")
-    np.testing.assert_allclose(states.time, arrays["time_s"])                 # every sample kept
+    # every sample kept, and the end state: a 0.3 s trial's states end at 0.3 s, not at the last interval
+    np.testing.assert_allclose(states.time, np.append(arrays["time_s"], 0.3), atol=1e-12)
     k = attrs["q_rad"].index("mcp")
-    np.testing.assert_allclose(np.deg2rad(states.columns["mcp"]), arrays["q_rad"][:, k], atol=1e-7)
+    np.testing.assert_allclose(np.deg2rad(states.columns["mcp"][:-1]), arrays["q_rad"][:, k], atol=1e-7)
+    np.testing.assert_allclose(np.deg2rad(states.columns["mcp"][-1]), arrays["final_q_rad"][0, k], atol=1e-7)
+    m = attrs["fiber_length_m"].index("FDSI")
+    np.testing.assert_allclose(states.columns["FDSI.fiber_length"][:-1], arrays["fiber_length_m"][:, m], rtol=1e-6)
+    assert 0.01 < states.columns["FDSI.fiber_length"].min() < states.columns["FDSI.fiber_length"].max() < 0.3
     forces = read_storage(tmp_path / "x" / "actuator_forces.sto")
+    np.testing.assert_allclose(forces.time, arrays["time_s"])                 # one row per control interval
     j = attrs["force_N"].index("TFD")
     np.testing.assert_allclose(forces.columns["TFD"], arrays["force_N"][:, j], rtol=1e-6, atol=1e-6)
+
+
+def test_the_fibre_length_follows_the_muscle_path(run_folder):
+    """MuJoCo's rigid-tendon muscle: fibre length = actuator length - (lengthrange[0] - range[0] L0), so it
+    changes exactly as the tendon path does; FDSI (a flexor) shortens as the finger flexes."""
+    arrays, attrs = next(iter(read_series(run_folder / "series.h5").values()))
+    fdsi = arrays["fiber_length_m"][:, attrs["fiber_length_m"].index("FDSI")]
+    flexion = arrays["q_rad"][:, attrs["q_rad"].index("pip")]
+    assert np.corrcoef(fdsi, flexion)[0, 1] < -0.9
+
+
+def test_a_runs_series_exports_to_an_opensim_motion(run_folder, tmp_path):
+    result = runner.invoke(app, ["export", str(run_folder / "series.h5"), "--to", "mot", "--out", str(tmp_path / "m")])
+    assert result.exit_code == 0, result.output
+    arrays, attrs = next(iter(read_series(run_folder / "series.h5").values()))
+    motion = read_storage(tmp_path / "m" / "motion.mot")
+    assert motion.in_degrees and motion.labels == ["mcp", "pip", "dip"]
+    np.testing.assert_allclose(motion.time[-1], 0.3)
+    np.testing.assert_allclose(np.deg2rad(motion.columns["pip"][:-1]), arrays["q_rad"][:, 1], atol=1e-7)
 
 
 def test_a_runs_series_exports_to_one_csv_with_named_columns(run_folder, tmp_path):
@@ -43,7 +68,9 @@ def test_a_runs_series_exports_to_one_csv_with_named_columns(run_folder, tmp_pat
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "c" / "trial.csv")
     arrays, attrs = next(iter(read_series(run_folder / "series.h5").values()))
-    assert len(table) == len(arrays["time_s"])
+    assert len(table) == len(arrays["time_s"]) + 1 and table["time_s"].iloc[-1] == pytest.approx(0.3)
+    assert np.isnan(table["force_N.TE"].iloc[-1]) and not np.isnan(table["q_rad.pip"].iloc[-1])
+    table = table.iloc[:-1]
     np.testing.assert_allclose(table["force_N.TE"], arrays["force_N"][:, attrs["force_N"].index("TE")], rtol=1e-9)
     assert {"time_s", "q_rad.pip", "excitation.FDSI", "joint_reaction_N.mcp"} <= set(table.columns)
 

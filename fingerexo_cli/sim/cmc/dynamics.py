@@ -21,7 +21,12 @@ velocity, q+ = q + T v+, v+ = v + T qacc, as MuJoCo's implicit integrators do ov
 so that qacc is the mean acceleration over the interval. D (joint damping, actuator force-velocity)
 and K (joint and tendon springs, gravity, muscle force-length and moment-arm changes; by finite
 differences) use the activations at the interval's start; Coriolis derivatives are left out
-(MuJoCo's ``implicitfast`` does the same).
+(MuJoCo's ``implicitfast`` does the same). K's columns are taken for the dofs given as
+``stiffness_dofs`` (the CMC passes its tracked joints; default every dof): a joint the trial leaves free
+(the other fingers of a hand) moves the tracked joints' forces over one interval through its own
+displacement only to second order, and each column costs one evaluation of every tendon path (the
+hand's 39 wrapped tendons: ~20 us each, 23 columns; on MyoSuite's hand, tracking the index with the
+free joints' columns left out changes its RMS error by < 0.01 deg, benchmarks/bench_cmc.py).
 
 Constraint forces (joint limits) are held at their value from the last simulation step
 (``qfrc_constraint``): a finger resting on a limit is held by it, not by its muscles.
@@ -47,9 +52,10 @@ class Linearizer:
     """Reusable buffers for :meth:`linearize`; one per (model, data). ``horizon_s`` is T above
     (0: instantaneous accelerations)."""
 
-    def __init__(self, model: mujoco.MjModel, horizon_s: float = 0.0):
+    def __init__(self, model: mujoco.MjModel, horizon_s: float = 0.0, stiffness_dofs: np.ndarray | None = None):
         self.model = model
         self.horizon_s = float(horizon_s)
+        self._k_dofs = np.arange(model.nv) if stiffness_dofs is None else np.unique(np.asarray(stiffness_dofs, int))
         self.mass = np.zeros((model.nv, model.nv))
         self.damping = np.zeros((model.nv, model.nv))
         self.dforce_dvel = np.zeros(model.nu)
@@ -164,7 +170,8 @@ class Linearizer:
         s.ctrl[:] = data.ctrl
         base = self._smooth_force(s, self._f_base)
         f = self._f_pert
-        for dof, adr in enumerate(self._dof_qposadr):
+        for dof in self._k_dofs:
+            adr = self._dof_qposadr[dof]
             s.qpos[adr] += POSITION_STEP
             self._smooth_force(s, f)
             f -= base

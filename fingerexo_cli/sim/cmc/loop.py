@@ -28,7 +28,7 @@ from fingerexo_cli.model.augment import PassiveEffects
 from fingerexo_cli.model.build import BuiltModel
 from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
 from fingerexo_cli.sim.cmc.hooks import ControllerInLoop, DeviceHook, NoDevice
-from fingerexo_cli.sim.cmc.qp import TrackingQP
+from fingerexo_cli.sim.cmc.qp import TrackingQP, make_qp
 from fingerexo_cli.sim.reference import Reference
 
 
@@ -199,9 +199,10 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     interval = cmc.interval_s
     n_sub = max(1, int(round(interval / m.opt.timestep)))
     n_steps = max(1, int(round(duration_s / interval)))
-    lin = Linearizer(m, horizon_s=interval)
+    lin = Linearizer(m, horizon_s=interval, stiffness_dofs=dofs)
     dyn = ActivationDynamics(m, muscles, interval)
-    qp = TrackingQP(len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"), hard=problem.primary_mask)
+    qp = make_qp(cmc.solver, len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"),
+                 hard=problem.primary_mask)
     traj = new_trajectory(m, problem, n_steps, interval)
     ref_qdd = reference.evaluate(traj.time_s + interval)[2][:, problem.ref_index]
     now_q, now_qd, _ = reference.evaluate(traj.time_s)
@@ -281,6 +282,11 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     if traj.status != "ok":
         _truncate(traj, k_done)
     traj.t_end_s = float((k_done if traj.status != "ok" else n_steps) * interval)
+    # the state at t_end_s (after the last interval, or where the trial stopped): the samples above are
+    # each interval's start, so this closes the record (an OpenSim states file ends at final_time too)
+    traj.extras["final_qpos"], traj.extras["final_qvel"] = data.qpos.copy(), data.qvel.copy()
+    traj.extras["final_activation"] = dyn.current(data)
+    traj.extras["final_actuator_length"] = data.actuator_length.copy()
     return traj
 
 

@@ -47,6 +47,8 @@ import osqp
 import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
 
+from fingerexo_cli.errors import SpecError
+
 OSQP_SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000, adaptive_rho_interval=25,
                      warm_starting=True, adaptive_rho=True, check_termination=10)
 SOLVED = {"solved", "solved inaccurate"}
@@ -228,3 +230,78 @@ class TrackingQP:
         np.minimum(np.maximum(x, x_lo, out=x), x_hi, out=x)
         self._warm = (x, e_hat, nu, grad, free)
         return x
+
+
+BUILT_IN_SOLVERS = ("active_set", "osqp")
+
+
+def installed_solvers() -> list[str]:
+    """Names ``cmc.solver`` accepts: this module's two paths and every solver qpsolvers finds installed."""
+    import qpsolvers  # lazy: qpsolvers imports every installed backend (~0.2 s); only cmc.solver needs it
+
+    return [*BUILT_IN_SOLVERS, *sorted(s for s in qpsolvers.available_solvers if s not in BUILT_IN_SOLVERS)]
+
+
+def make_qp(solver: str, n_x: int, n_t: int, fast: bool = False, hard: np.ndarray | None = None):
+    """The QP of ``cmc.solver``: ``active_set`` (the certified active-set step, OSQP where it is not
+    certified; the default), ``osqp`` (OSQP every step), or any other solver qpsolvers has installed
+    (:class:`QpsolversQP`)."""
+    if solver in BUILT_IN_SOLVERS:
+        return TrackingQP(n_x, n_t, fast=fast, hard=hard, active_set=solver == "active_set")
+    return QpsolversQP(n_x, n_t, solver, fast=fast, hard=hard)
+
+
+class QpsolversQP:
+    """Eq. (3) through ``qpsolvers.solve_problem`` with a named solver (DAQP, ProxQP, Clarabel, ...),
+    dense, warm-started from the previous step's solution where the solver takes initial values. The
+    variables are scaled so that the cost is the identity (as the active-set step's saddle-point form;
+    the plain form has a cost condition number of ~1e15 on the finger, which dual solvers cannot take):
+    x' = sqrt(2 c) x, e' = sqrt(2 w) e (e the acceleration error, rad/s^2), row j divided by s_j:
+
+        min  1/2 |z|^2,   z = [x', e'];   (G/s) diag(1/sqrt(2c)) x' + diag(1/(sqrt(2w) s)) e' = r/s;
+        sqrt(2c) x_min <= x' <= sqrt(2c) x_max,   e' = 0 on the hard rows of the fast target.
+
+    A row whose weight is 0 constrains nothing and is left out (its e' fixed at 0)."""
+
+    def __init__(self, n_x: int, n_t: int, solver: str, fast: bool = False, hard: np.ndarray | None = None):
+        import qpsolvers  # lazy: qpsolvers imports every installed backend (~0.2 s); only cmc.solver needs it
+
+        if solver not in qpsolvers.available_solvers:
+            raise SpecError(f"field 'cmc.solver': {solver!r} is not an installed QP solver; installed: "
+                            f"{', '.join(installed_solvers())}")
+        self._qpsolvers = qpsolvers
+        self.n_x, self.n_t, self.fast, self.solver = n_x, n_t, fast, solver
+        self._hard = (np.ones(n_t, dtype=bool) if hard is None else np.asarray(hard, dtype=bool)) & fast
+        n = n_x + n_t
+        self._p = np.eye(n)
+        self._q = np.zeros(n)
+        self._a = np.zeros((n_t, n))
+        self._lb = np.zeros(n)
+        self._ub = np.zeros(n)
+        self._previous: np.ndarray | None = None
+        self.stats = {"active_set": 0, "osqp": 0, solver: 0}
+
+    def solve(self, gain: np.ndarray, rhs: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray,
+              weights: np.ndarray, cost: np.ndarray) -> QPResult:
+        n_x, n_t = self.n_x, self.n_t
+        scale = np.maximum(np.abs(gain).max(axis=1), 1e-12)
+        root_c = np.sqrt(2.0 * cost)
+        used = weights > 0
+        self._a[:, :n_x] = np.where(used[:, None], gain / scale[:, None] / root_c, 0.0)
+        e_coef = np.where(self._hard | ~used, 0.0, 1.0 / (np.sqrt(2.0 * np.where(used, weights, 1.0)) * scale))
+        self._a[:, n_x:] = np.diag(e_coef)
+        b = np.where(used, rhs / scale, 0.0)
+        self._lb[:n_x], self._ub[:n_x] = root_c * x_lo, root_c * x_hi
+        free_e = ~self._hard & used
+        self._lb[n_x:], self._ub[n_x:] = np.where(free_e, -np.inf, 0.0), np.where(free_e, np.inf, 0.0)
+        problem = self._qpsolvers.Problem(self._p, self._q, A=self._a, b=b, lb=self._lb, ub=self._ub)
+        self.stats[self.solver] += 1
+        solution = self._qpsolvers.solve_problem(problem, solver=self.solver, initvals=self._previous)
+        z = solution.x
+        if not solution.found or z is None or not np.all(np.isfinite(z)):
+            self._previous = None
+            return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan),
+                            status=f"{self.solver}: no solution", ok=False)
+        self._previous = z
+        x = np.clip(z[:n_x] / root_c, x_lo, x_hi)
+        return QPResult(x=x, error=rhs - gain @ x, status=f"solved ({self.solver})", ok=True)

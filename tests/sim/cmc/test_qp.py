@@ -260,3 +260,35 @@ def test_a_ctrl_c_that_osqp_caught_goes_to_the_process_handler_and_the_qp_is_sol
         signal.signal(signal.SIGINT, previous)
     assert result.ok and np.isclose(result.x.sum(), 0.9, atol=1e-6)
     assert asked == ([] if handler == "ignored" else [signal.SIGINT])
+
+
+def test_cmc_solver_runs_any_installed_qpsolvers_solver_to_the_same_trial():
+    """cmc.solver names a qpsolvers solver (DAQP here): the finger's trial tracks as with the default path,
+    to within the QP tolerances (the benchmark's table: DAQP's activations within ~1e-3 of OSQP at 1e-10)."""
+    pytest.importorskip("daqp")
+    from fingerexo_cli.batch.plan import load_trial
+    from fingerexo_cli.sim.trial import run_trial
+    from tests.conftest import CONFIGS
+
+    runs = {solver: run_trial(load_trial(CONFIGS / "healthy.yaml", ["trajectory.duration_s=1", f"cmc.solver={solver}"]),
+                              want_series=False).metrics for solver in ("active_set", "daqp")}
+    assert runs["daqp"]["status"] == "ok", runs["daqp"]["reason"]
+    for joint in ("mcp", "pip", "dip"):
+        assert runs["daqp"][f"rms_deg_{joint}"] == pytest.approx(runs["active_set"][f"rms_deg_{joint}"], abs=0.05)
+    assert runs["daqp"]["mean_muscle_force_N"] == pytest.approx(runs["active_set"]["mean_muscle_force_N"], rel=0.01)
+
+
+def test_the_qpsolvers_path_solves_eq3_in_its_scaled_variables():
+    """QpsolversQP against the closed form of the slow target (as the OSQP test above)."""
+    pytest.importorskip("daqp")
+    from fingerexo_cli.sim.cmc.qp import make_qp
+
+    rng = np.random.default_rng(4)
+    n_x, n_t = 6, 2
+    gain = rng.normal(size=(n_t, n_x)) * np.array([1e5, 1e3])[:, None]
+    rhs = rng.normal(size=n_t)
+    weights, cost = np.array([3.0, 0.5]), np.linspace(1.0, 2.0, n_x)
+    result = make_qp("daqp", n_x, n_t).solve(gain, rhs, -np.ones(n_x) * 10, np.ones(n_x) * 10, weights, cost)
+    expected = np.linalg.solve(np.diag(cost) + gain.T @ np.diag(weights) @ gain, gain.T @ (weights * rhs))
+    assert result.ok
+    np.testing.assert_allclose(result.x, expected, rtol=1e-5, atol=1e-9)
