@@ -140,13 +140,22 @@ def experiment(name: Optional[str] = typer.Argument(None, help="experiment name 
 
 @app.command()
 @clean_errors
-def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo run, sweep or experiment"),
+def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo run, sweep, experiment or optimize"),
          case: list[str] = typer.Option([], "--case", help="case id or variant to plot as time series"),
-         out: Optional[Path] = typer.Option(None, "--out", help="folder for the PNGs (default FOLDER/plots)")):
-    """Plot stored results: k3 x k4 heatmaps per (k1, k2) (Figs 8, 9, 11, 14) and time series."""
+         out: Optional[Path] = typer.Option(None, "--out", help="folder for the PNGs (default FOLDER/plots)"),
+         x: Optional[str] = typer.Option(None, "--x", help="swept parameter on the heatmaps' x axis"),
+         y: Optional[str] = typer.Option(None, "--y", help="swept parameter on the y axis (the rest: facets)"),
+         metric: list[str] = typer.Option([], "--metric", help="metric column to map (repeatable; default "
+                                                              "the paper's Eq. 4-6 metrics)"),
+         actuator: list[str] = typer.Option([], "--actuator", help="joint or actuator to draw in the time "
+                                                                  "series (repeatable; default the top ones)"),
+         top: int = typer.Option(10, "--top", min=1, help="at most this many lines per time-series panel")):
+    """Plot stored results: heatmaps of metrics over two swept parameters (k3 x k4 per (k1, k2): Figs 8, 9,
+    11, 14), and time series."""
     from fingerexo_cli.viz.report import plot_results
 
-    for path in plot_results(folder, case or None, out):
+    for path in plot_results(folder, case or None, out, x=x, y=y, metrics=metric or None,
+                             select=actuator or None, top=top):
         console.print(f"wrote {path}")
 
 
@@ -272,14 +281,21 @@ def build_models(out: Optional[Path] = typer.Option(None, "--out", help="folder 
 def render(model: Path = typer.Argument(DEFAULT_MODEL, help="MJCF model"),
            out: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.png", "--out", help="PNG (still) or GIF"),
            series: Optional[Path] = typer.Option(None, "--series", help="series.h5 of a trial: animate it (GIF)"),
-           width: int = typer.Option(640, "--width"), height: int = typer.Option(480, "--height")):
+           width: int = typer.Option(640, "--width"), height: int = typer.Option(480, "--height"),
+           camera: str = typer.Option("auto", "--camera", help="a camera of the model by name, or auto (frame "
+                                                               "the moving parts)"),
+           focus: Optional[str] = typer.Option(None, "--focus", help="auto camera: frame this body's subtree "
+                                                                   "(e.g. secondmc: a MyoSuite hand's index finger)"),
+           azimuth: float = typer.Option(120.0, "--azimuth", help="auto camera azimuth, deg"),
+           elevation: float = typer.Option(-30.0, "--elevation", help="auto camera elevation, deg")):
     """Render the model offscreen (MUJOCO_GL=osmesa or egl): a still, or an animation of a trial."""
-    from fingerexo_cli.viz.render import render_animation, render_still
+    from fingerexo_cli.viz.render import View, render_animation, render_still
 
+    view = View(camera=camera, focus=focus, azimuth_deg=azimuth, elevation_deg=elevation)
     if series is None:
-        render_still(model, out, width, height)
+        render_still(model, out, width, height, view)
     else:
-        render_animation(model, series, out, width, height)
+        render_animation(model, series, out, width, height, view=view)
     console.print(f"wrote {out}")
 
 

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 MUJOCO_IMPORTED_EARLIER = "mujoco" in sys.modules  # then MUJOCO_GL set below comes too late
@@ -72,15 +73,48 @@ def scene_option() -> mujoco.MjvOption:
     return opt
 
 
-def geom_bounds(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned box around the bounding spheres of the shown geoms, in world coordinates."""
+def framed_geoms(model: mujoco.MjModel, focus: str | None = None) -> np.ndarray:
+    """The geoms a camera frames: the shown geoms of ``focus``'s subtree (a body name), else of every body
+    that moves (the moving parts of any model: a whole-arm mesh welded to the world would make a hand a
+    speck), else every shown geom."""
     shown = np.isin(model.geom_group, GEOM_GROUPS_SHOWN)
-    rbound = model.geom_rbound[shown, None]
-    return (np.min(data.geom_xpos[shown] - rbound, axis=0),
-            np.max(data.geom_xpos[shown] + rbound, axis=0))
+    if focus is not None:
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, focus)
+        if body < 0:
+            names = [model.body(i).name for i in range(1, min(model.nbody, 8))]
+            raise ModelError(f"--focus {focus!r}: the model has no body of that name (bodies: {', '.join(names)}, ...)")
+        inside = np.zeros(model.nbody, dtype=bool)
+        for b in range(model.nbody):             # a body's parents come before it
+            inside[b] = b == body or (b > 0 and inside[model.body_parentid[b]])
+        chosen = shown & inside[model.geom_bodyid]
+    else:
+        chosen = shown & (model.body_weldid[model.geom_bodyid] != 0)
+    return chosen if chosen.any() else shown
 
 
-def finger_camera(model: mujoco.MjModel, lo: np.ndarray, hi: np.ndarray) -> mujoco.MjvCamera:
+def geom_bounds(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned box around the bounding spheres of ``geoms`` (default :func:`framed_geoms`), world frame."""
+    geoms = framed_geoms(model) if geoms is None else geoms
+    rbound = model.geom_rbound[geoms, None]
+    return (np.min(data.geom_xpos[geoms] - rbound, axis=0),
+            np.max(data.geom_xpos[geoms] + rbound, axis=0))
+
+
+def model_camera(model: mujoco.MjModel, name: str) -> mujoco.MjvCamera:
+    """One of the model's own cameras (``<camera name=...>``)."""
+    camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+    if camera_id < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ModelError(f"--camera {name!r}: the model has no camera of that name (cameras: "
+                         f"{', '.join(names) or 'none'}; or 'auto')")
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+    cam.fixedcamid = camera_id
+    return cam
+
+
+def finger_camera(model: mujoco.MjModel, lo: np.ndarray, hi: np.ndarray, azimuth_deg: float = CAMERA_AZIMUTH_DEG,
+                  elevation_deg: float = CAMERA_ELEVATION_DEG) -> mujoco.MjvCamera:
     """Free camera looking at the centre of the box ``lo``-``hi``, far enough to see all of it."""
     radius = 0.5 * float(np.linalg.norm(hi - lo))
     half_fovy = math.radians(model.vis.global_.fovy) / 2
@@ -88,9 +122,25 @@ def finger_camera(model: mujoco.MjModel, lo: np.ndarray, hi: np.ndarray) -> mujo
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = 0.5 * (lo + hi)
     cam.distance = CAMERA_MARGIN * radius / math.sin(half_fovy)
-    cam.azimuth = CAMERA_AZIMUTH_DEG
-    cam.elevation = CAMERA_ELEVATION_DEG
+    cam.azimuth = azimuth_deg
+    cam.elevation = elevation_deg
     return cam
+
+
+@dataclass(frozen=True)
+class View:
+    """Where the camera looks: a model camera by name, or 'auto' (a free camera framing the moving parts,
+    or ``focus``'s subtree, from ``azimuth_deg`` / ``elevation_deg``)."""
+
+    camera: str = "auto"
+    focus: str | None = None
+    azimuth_deg: float = CAMERA_AZIMUTH_DEG
+    elevation_deg: float = CAMERA_ELEVATION_DEG
+
+    def make(self, model: mujoco.MjModel, lo: np.ndarray, hi: np.ndarray) -> mujoco.MjvCamera:
+        if self.camera != "auto":
+            return model_camera(model, self.camera)
+        return finger_camera(model, lo, hi, self.azimuth_deg, self.elevation_deg)
 
 
 def set_joints(model: mujoco.MjModel, data: mujoco.MjData, values_rad: dict[str, float]) -> None:
@@ -100,13 +150,13 @@ def set_joints(model: mujoco.MjModel, data: mujoco.MjData, values_rad: dict[str,
             data.qpos[model.jnt_qposadr[joint_id]] = value
 
 
-def render_still(model_path: Path, out: Path, width: int, height: int) -> None:
+def render_still(model_path: Path, out: Path, width: int, height: int, view: View = View()) -> None:
     """Write a PNG of the model in a mildly flexed pose (MCP 30, PIP 40, DIP 25 degrees)."""
     model = load_model(model_path)
     data = mujoco.MjData(model)
     set_joints(model, data, {name: math.radians(deg) for name, deg in STILL_POSE_DEG.items()})
     mujoco.mj_forward(model, data)
-    camera = finger_camera(model, *geom_bounds(model, data))
+    camera = view.make(model, *geom_bounds(model, data, framed_geoms(model, view.focus)))
     with make_renderer(model, width, height) as renderer:
         renderer.update_scene(data, camera=camera, scene_option=scene_option())
         pixels = renderer.render()
@@ -133,7 +183,7 @@ def read_joint_series(series_path: Path) -> tuple[np.ndarray, list[str], np.ndar
 
 
 def render_animation(model_path: Path, series_path: Path, out: Path, width: int, height: int,
-                     fps: int = 25) -> None:
+                     fps: int = 25, view: View = View()) -> None:
     """Write an animated GIF of a trial: the joints in series.h5 ``q_rad``, resampled to ``fps``."""
     if fps < 1:
         raise FingerexoError(f"fps must be at least 1, got {fps}")
@@ -149,12 +199,13 @@ def render_animation(model_path: Path, series_path: Path, out: Path, width: int,
     data = mujoco.MjData(model)
     # One fixed camera for the whole clip, framing every pose the finger takes.
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    geoms = framed_geoms(model, view.focus)
     for row in rows:
         set_joints(model, data, dict(zip(columns, q_rad[row])))
         mujoco.mj_forward(model, data)
-        frame_lo, frame_hi = geom_bounds(model, data)
+        frame_lo, frame_hi = geom_bounds(model, data, geoms)
         lo, hi = np.minimum(lo, frame_lo), np.maximum(hi, frame_hi)
-    camera = finger_camera(model, lo, hi)
+    camera = view.make(model, lo, hi)
     option = scene_option()
     frames = []
     with make_renderer(model, width, height) as renderer:
