@@ -71,6 +71,16 @@ def test_infeasible_candidates_get_the_penalty(tmp_path):
     assert ok["feasible"] and ok["score"] == 5.0
 
 
+def test_a_reserve_limited_candidate_is_infeasible_unless_the_user_opts_in(tmp_path):
+    """reserve_limited (the reserves, not the actuators, tracked) is not ok: the candidate is infeasible;
+    require_ok: false (or a higher cmc.max_reserve_ratio on the trial) accepts it."""
+    metrics = {"status": "reserve_limited", "mean_force_N_TE": 5.0, "reserve_ratio": 0.0}
+    strict = load_optimization(tiny(tmp_path)).spec
+    assert not evaluate_row(strict, metrics)["feasible"]
+    lenient = load_optimization(tiny(tmp_path, require_ok=False)).spec
+    assert evaluate_row(lenient, metrics)["feasible"]
+
+
 @pytest.mark.parametrize("edits, field", [
     ({"colour": "red"}, "colour"),
     ({"variables": {"k3": {"low": 900, "high": 300}}}, "variables.k3"),
