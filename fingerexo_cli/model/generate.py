@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from fingerexo_cli.io.store import ensure_folder, write_text
+from fingerexo_cli.io.store import claimed_folder, write_text
 from fingerexo_cli.model import anatomy as A
 from fingerexo_cli.names import EXO_JOINT_OF_PHALANX, EXOTENDONS, SPRINGS
 
@@ -577,5 +577,6 @@ def model_texts(calibrated: bool = True) -> dict[str, str]:
 
 
 def write_models(folder: Path, calibrated: bool = True) -> list[Path]:
-    folder = ensure_folder(folder)
-    return [write_text(folder / name, text) for name, text in model_texts(calibrated).items()]
+    texts = model_texts(calibrated)
+    with claimed_folder(folder, "build-models") as folder:
+        return [write_text(folder / name, text) for name, text in texts.items()]

@@ -38,7 +38,8 @@ def test_healthy_series_are_finite_and_consistent(healthy_result):
     assert n == 400
     for key, value in s.items():
         assert np.all(np.isfinite(value)), key
-        assert value.shape[0] == n, key
+        assert value.shape[0] == (1 if key.startswith("final_") else n), key   # final_*: the end state, one row
+    assert s["final_time_s"][0] == 4.0 and s["final_q_rad"].shape == (1, 3)
     assert np.all(s["force_N"][:, :4] >= 0)      # muscles pull
     assert s["joint_reaction_N"].shape == (n, 3, 3)
 
