@@ -167,6 +167,9 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
           location: list[str] = typer.Option([], "--location", help="where each --effect acts (one per --effect)"),
           param: list[str] = typer.Option([], "--param", help="KEY=VALUE, or EFFECT.KEY=VALUE (repeatable)"),
           noise_deg: float = typer.Option(0.0, "--noise-deg", help="sensor noise on the angles (SD, deg)", min=0),
+          noise_cutoff_hz: Optional[float] = typer.Option(None, "--noise-cutoff-hz", min=0.1, max=1000,
+                                                          help="low-pass the noise here (an encoder's filter), Hz"),
+          drift_deg: float = typer.Option(0.0, "--drift-deg", min=0, max=90, help="slow sensor drift (SD, deg)"),
           seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s (0.1-600)", min=0.1, max=600),
           rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz (1-10000, at most the model's "
@@ -197,8 +200,10 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
     hidden = parse_effects(effect, location, param, built, exotendons)
     if rate_hz * built.opt.timestep > 1.0 + 1e-9:
         raise SpecError(f"--rate-hz {rate_hz:g}: above the model's simulation rate ({1 / built.opt.timestep:g} Hz)")
+    if noise_cutoff_hz is not None and noise_cutoff_hz >= rate_hz / 2:
+        raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
     trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
-                       effects=hidden)
+                       effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
     console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
 

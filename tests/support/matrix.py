@@ -91,10 +91,12 @@ def curve_error(fitted: EffectInstance, true: EffectInstance, model: mujoco.MjMo
 
 def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[EffectInstance], noise_deg: float,
              duration_s: float = 10.0, seeds=FIT_SEEDS, heldout_seed: int = HELDOUT_SEED,
-             workers: int | None = None) -> dict:
-    """Synthesize fitting and held-out trials with ``hidden`` effects, diagnose, and score the result."""
-    fit = [synthesize(model, exotendons, duration_s, noise_deg=noise_deg, seed=s, effects=hidden) for s in seeds]
-    held = [synthesize(model, exotendons, duration_s, noise_deg=noise_deg, seed=heldout_seed, effects=hidden)]
+             workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0) -> dict:
+    """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed or drifting
+    noise), diagnose, and score the result."""
+    noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg)
+    fit = [synthesize(model, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
+    held = [synthesize(model, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
     truth = synthesize(model, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden)
     start = time.perf_counter()
     d = diagnose(model, exotendons, fit, held, workers=workers)
@@ -113,7 +115,7 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
         "named_exactly": named == wanted,
         "curve_error": errors, "gap_truth_before_rad": g0, "gap_truth_after_rad": g1,
         "gap_shrink": 1.0 - g1 / g0 if g0 > 0 else float("nan"),
-        "runner_up": d.runner_up, "distinguishable": d.distinguishable, "wall_s": wall,
+        "runner_up": d.runner_up, "distinguishable": d.distinguishable, "wall_s": wall, "noise": d.noise,
     }
 
 

@@ -7,8 +7,8 @@
 3. Ranking: by the error on held-out trials (trials not used in the fit; without any, by BIC on the
    fitting trials, BIC = N ln(SSE/N) + k ln N). An effect is named only if it lowers the held-out mean
    squared error significantly: by more than MIN_GAIN of it and by more than Z_SIGNIFICANT times the
-   spread that white sensor noise alone gives that gain (:func:`paired_z`; the noise SD is estimated
-   from the residuals' second differences). The runner-up is "within the noise" when the same z
+   spread that the sensor noise alone gives that gain (:func:`paired_z`; the noise's size and its
+   correlation, white or not, are estimated from the residuals: :mod:`.noise`). The runner-up is "within the noise" when the same z
    against the winner is below Z_DISTINCT: the data cannot tell the two apart, and both are reported.
 4. Greedy second step: the inverse-dynamics residual less the named effect's force is screened again,
    and another effect is added while held-out error still improves significantly (skipped when what
@@ -31,7 +31,9 @@ from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance, make_plan
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
-from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, robust_noise_sd, screen
+from fingerexo_cli.workflows.diagnose.noise import NoiseModel, gain_sd
+from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
+from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, screen
 
 MIN_GAIN = 0.05
 Z_SIGNIFICANT = 4.0
@@ -99,19 +101,11 @@ def _effective_n(r: np.ndarray) -> float:
     return len(x) * (1 - rho) / (1 + rho)
 
 
-def noise_sd(r: np.ndarray, block: int) -> float:
-    """Sensor-noise SD from a residual's second differences (:func:`.screen.robust_noise_sd`; the smooth
-    model gap contributes (2 pi f / rate)^4 of its variance, and the median ignores its transients).
-    ``block``: the length of each channel's segment in ``r`` (differences do not cross segments)."""
-    segments = r.reshape(-1, block)
-    return robust_noise_sd(np.diff(segments, n=2, axis=1).ravel())
-
-
-def paired_z(r_a: np.ndarray, r_b: np.ndarray, sigma: float) -> float:
-    """z that model b fits better than model a on held-out residuals r = measured - simulated, under
-    white sensor noise of SD sigma: mean(r_a^2 - r_b^2) has noise SD 2 sigma rms(r_a - r_b) / sqrt(N)."""
-    diff = r_a - r_b
-    spread = 2.0 * sigma * np.sqrt(np.mean(diff**2)) / np.sqrt(len(diff))
+def paired_z(r_a: np.ndarray, r_b: np.ndarray, noise: NoiseModel) -> float:
+    """z that model b fits better than model a on held-out residuals r = measured - simulated: the gain
+    mean(r_a^2 - r_b^2) over the spread that the sensor noise alone gives it, for noise that may be
+    correlated (:func:`.noise.gain_sd`; white noise: 2 sigma rms(r_a - r_b) / sqrt(N))."""
+    spread = gain_sd(noise, r_b, r_a - r_b)
     gain = float(np.mean(r_a**2 - r_b**2))
     if spread == 0:
         return 0.0 if gain == 0 else float(np.sign(gain) * np.inf)
@@ -171,6 +165,7 @@ class Diagnosis:
     steps: list[dict]
     timing_s: dict[str, float]
     noise_sd_rad: float
+    noise: dict = field(default_factory=dict)
 
 
 def _score(c: Candidate, use_heldout: bool) -> float:
@@ -211,8 +206,10 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
 
     nominal_r = residuals(model, exotendons, base, fit_trials, outputs, FIT_STRIDE)
     nominal_held = residuals(model, exotendons, base, heldout_trials, outputs) if use_heldout else None
-    sigma = (noise_sd(nominal_held, len(heldout_trials[0].time_s)) if use_heldout
-             else noise_sd(nominal_r, len(nominal_r) // (len(outputs) * len(fit_trials))))
+    judged = heldout_trials if use_heldout else fit_trials
+    noise = estimate_noise(nominal_held if use_heldout else residuals(model, exotendons, base, fit_trials, outputs),
+                           len(judged[0].time_s), 1.0 / float(np.median(np.diff(judged[0].time_s))))
+    sigma = noise.sd
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
                         _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
     chosen, chosen_sd, current = [], [], nominal
@@ -241,14 +238,14 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                               "parameters": s.parameters})
             refined.sort(key=lambda c: _score(c, use_heldout))
             best = refined[0]
-            significant = _significant(current, best, use_heldout, sigma)
+            significant = _significant(current, best, use_heldout, noise)
             steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
                           "score_before": _score(current, use_heldout), "score_after": _score(best, use_heldout)})
             if not significant:
                 break
             if step == 0 and len(refined) > 1:
                 second = refined[1]
-                z = (paired_z(second.heldout_r, best.heldout_r, sigma) if use_heldout
+                z = (paired_z(second.heldout_r, best.heldout_r, noise) if use_heldout
                      else (second.bic - best.bic) / 2.0)
                 runner_up = {"name": second.new.name, "location": second.new.location,
                              "parameters": second.new.parameters, "score": _score(second, use_heldout),
@@ -268,7 +265,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
         ctx.residual = residual_backup
         pool.close() if finished else pool.kill()
     return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
-                     {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma)
+                     {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma, noise.as_dict())
 
 
 def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
@@ -289,8 +286,8 @@ def _at_noise_floor(c: Candidate, use_heldout: bool, sigma: float) -> bool:
     return bool(mse - sigma**2 < MIN_GAIN * mse)
 
 
-def _significant(before: Candidate, after: Candidate, use_heldout: bool, sigma: float) -> bool:
+def _significant(before: Candidate, after: Candidate, use_heldout: bool, noise: NoiseModel) -> bool:
     if use_heldout:
         gain = 1.0 - after.heldout_mse / before.heldout_mse
-        return bool(gain > MIN_GAIN and paired_z(before.heldout_r, after.heldout_r, sigma) > Z_SIGNIFICANT)
+        return bool(gain > MIN_GAIN and paired_z(before.heldout_r, after.heldout_r, noise) > Z_SIGNIFICANT)
     return bool(before.bic - after.bic > 10.0 * np.log(before.n_fit))

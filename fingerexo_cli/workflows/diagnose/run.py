@@ -77,6 +77,7 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
             "runner_up": d.runner_up,
             "distinguishable": d.distinguishable,
             "noise_sd_rad": d.noise_sd_rad,
+            "noise": d.noise,
             "candidates": d.candidates,
             "steps": d.steps,
             "where": where(judged, nominal, d.outputs),

@@ -15,6 +15,7 @@ from fingerexo_cli.model.effects import EffectInstance, make_plan
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.replay import cables_as_measured, replay_measured
 from fingerexo_cli.model.index import named
+from fingerexo_cli.workflows.diagnose.noise import colored
 
 FREQUENCIES_HZ = (0.15, 0.27, 0.41, 0.63, 0.9)   # multisine components (below the finger's ~4 Hz mode)
 # Chosen on the prior design (anatomy.Design()) so its finger sweeps MCP 0-70, PIP 0-55, DIP 0-90 deg (DIP
@@ -58,9 +59,12 @@ def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitu
 
 def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float = 10.0, rate_hz: float = 100.0,
                noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
-               path: Path | None = None, effects: list[EffectInstance] | None = None) -> MeasuredTrial:
+               path: Path | None = None, effects: list[EffectInstance] | None = None,
+               noise_cutoff_hz: float | None = None, drift_deg: float = 0.0) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
-    ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``)."""
+    ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
+    or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
+    ``drift_deg`` (:func:`.noise.colored`)."""
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
     held = dict(zip(exotendons, holding_tensions(model, exotendons)))
@@ -68,6 +72,10 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     tension = {e: multisine(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
     start = MeasuredTrial(path or Path("synthetic"), time, tension, {}, {})
     simulated = replay_measured(make_plan(model, exotendons, effects or []), start, exotendons, outputs)
-    noise = np.deg2rad(noise_deg)
-    angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
+    noise, drift = np.deg2rad(noise_deg), np.deg2rad(drift_deg)
+    if noise_cutoff_hz is None and drift == 0:
+        angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
+    else:
+        angles = {j: q + colored(rng, len(q), noise, rate_hz, noise_cutoff_hz, drift)
+                  for j, q in simulated.angle_rad.items()}
     return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles)

@@ -1,0 +1,72 @@
+"""Noise that is not white (``workflows/diagnose/noise.py``): its size is estimated under a model gap for
+white and low-pass-filtered noise; the gain's spread grows with the noise's correlation; and on clean
+data with low-pass noise and slow drift the workflow names no effect."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fingerexo_cli.workflows.diagnose import noise as N
+from fingerexo_cli.workflows.diagnose.screen import robust_noise_sd
+from tests.support.matrix import rig_model, run_matrix_case
+
+EXO = ["TFD", "TFP", "TE"]
+RATE_HZ = 100.0
+SD = np.deg2rad(0.4)
+
+
+def _residual(rng, cutoff_hz=None, drift_sd=0.0, gap_deg=2.0, n_channels=3, duration_s=10.0):
+    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+    gap = np.deg2rad(gap_deg) * (np.sin(2 * np.pi * 0.4 * t) + 0.5 * np.sin(2 * np.pi * 0.9 * t + 1.0))
+    parts = [gap + N.colored(rng, len(t), SD, RATE_HZ, cutoff_hz, drift_sd) for _ in range(n_channels)]
+    return np.concatenate(parts), len(t)
+
+
+@pytest.mark.parametrize("cutoff_hz", [None, 10.0, 5.0])
+def test_the_noise_size_is_found_under_a_model_gap_white_or_low_passed(cutoff_hz):
+    r, block = _residual(np.random.default_rng(1), cutoff_hz)
+    estimate = N.estimate(r, block, RATE_HZ)
+    assert estimate.sd == pytest.approx(SD, rel=0.15)
+    assert estimate.as_dict()["white"] == (cutoff_hz is None)
+    second_differences = robust_noise_sd(np.diff(r.reshape(-1, block), n=2, axis=1).ravel())
+    if cutoff_hz == 5.0:                 # what the white-noise estimate made of it: a tenth of the truth
+        assert second_differences < 0.2 * SD
+
+
+def test_the_gains_spread_is_the_white_value_for_white_noise_and_larger_for_correlated_noise():
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 10.0, 1.0 / RATE_HZ)
+    d = np.tile(np.deg2rad(0.3) * np.sin(2 * np.pi * 0.3 * t), 3)
+    spreads = {}
+    for name, kw in {"white": {}, "low-pass": {"cutoff_hz": 5.0}, "drift": {"cutoff_hz": 5.0, "drift_sd": SD}}.items():
+        r, block = _residual(rng, gap_deg=0.0, **kw)
+        noise = N.estimate(r, block, RATE_HZ)
+        white = 2 * noise.sd * np.sqrt(np.mean(d**2)) / np.sqrt(len(d))
+        spreads[name] = N.gain_sd(noise, r, d) / white
+    assert spreads["white"] == pytest.approx(1.0, abs=0.25)
+    assert spreads["low-pass"] > 1.5 and spreads["drift"] > spreads["low-pass"]
+
+
+def test_the_spread_matches_the_gains_scatter_over_noise_draws():
+    """Monte Carlo: the gain 2 mean(n d) over 400 draws of low-pass noise n has the SD gain_sd predicts."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 10.0, 1.0 / RATE_HZ)
+    d = np.deg2rad(0.3) * np.sin(2 * np.pi * 0.3 * t)
+    gains, predicted = [], []
+    for _ in range(400):
+        n = N.colored(rng, len(t), SD, RATE_HZ, 5.0)
+        gains.append(2 * np.mean(n * d))
+        predicted.append(N.gain_sd(N.estimate(n, len(t), RATE_HZ), n, d))
+    assert np.std(gains) == pytest.approx(np.median(predicted), rel=0.3)
+
+
+def test_coloured_noise_on_clean_data_names_no_effect_in_at_least_9_of_10_seeds():
+    """0.4 deg of noise low-pass filtered at 5 Hz plus 0.2 deg of slow drift, no hidden effect."""
+    model = rig_model()
+    named = []
+    for seed in range(10):
+        r = run_matrix_case(model, EXO, [], noise_deg=0.4, duration_s=3.0, seeds=(300 + 3 * seed, 301 + 3 * seed),
+                            heldout_seed=302 + 3 * seed, noise_cutoff_hz=5.0, drift_deg=0.2)
+        named.append(r["named"])
+    assert sum(not n for n in named) >= 9, named
