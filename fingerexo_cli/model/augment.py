@@ -113,7 +113,7 @@ class PassiveEffects:
         self.pd = [np.array(x) for x in (plan.pd_dof, plan.pd_coef, plan.pd_exp)]
         self.exo_act = np.array([named(model).actuator(e) for e in exotendons], dtype=int)
         self.exo_tendon = model.actuator_trnid[self.exo_act, 0]
-        self.mu, self.slack = plan.tendon_mu, plan.slack_N
+        self.plan, self.mu, self.slack = plan, plan.tendon_mu + plan.tendon_wrap, plan.slack_N
         self.jac = np.zeros((model.ntendon, model.nv))
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
@@ -129,7 +129,7 @@ class PassiveEffects:
             d.qfrc_passive[pdof.astype(int)] -= c * np.sign(v) * np.abs(v) ** n
         if np.any(self.mu) or np.any(self.slack):
             tension = np.maximum(-d.actuator_force[self.exo_act], 0.0)
-            m.tendon_frictionloss[self.exo_tendon] = self.mu * tension
+            m.tendon_frictionloss[self.exo_tendon] = self.plan.tendon_friction_N(tension, d.ten_velocity[self.exo_tendon])
             if np.any(self.slack):
                 mujoco.mju_sparse2dense(self.jac, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
                 d.qfrc_passive += np.minimum(tension, self.slack) @ self.jac[self.exo_tendon]

@@ -60,12 +60,14 @@ class Plan:
     pd_coef: list[float] = field(default_factory=list)
     pd_exp: list[float] = field(default_factory=list)
     tendon_mu: np.ndarray = None                             # per exotendon: friction force = mu * tension
+    tendon_wrap: np.ndarray = None                           # per exotendon: capstan mu * wrap angle (rad)
     slack_N: np.ndarray = None                               # per exotendon: tension taken up by slack
     sensor_offset_rad: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         n = len(self.exotendons)
         self.tendon_mu = np.zeros(n) if self.tendon_mu is None else self.tendon_mu
+        self.tendon_wrap = np.zeros(n) if self.tendon_wrap is None else self.tendon_wrap
         self.slack_N = np.zeros(n) if self.slack_N is None else self.slack_N
 
     def transmitted(self, tension_N: np.ndarray) -> np.ndarray:
@@ -75,7 +77,17 @@ class Plan:
 
     @property
     def per_step(self) -> bool:
-        return bool(self.nl_dof or self.pd_dof or np.any(self.tendon_mu))
+        return bool(self.nl_dof or self.pd_dof or np.any(self.tendon_mu) or np.any(self.tendon_wrap))
+
+    def tendon_friction_N(self, tension_N: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
+        """Friction force (>= 0, opposing the sliding) on each exotendon for its motor-side tension and
+        its sliding speed (+: lengthening, away from the motor): the linear form mu T, plus the capstan
+        form T (1 - e^-a) while the motor reels the cable in and T (e^a - 1) while the finger draws it
+        out (a = mu x wrap angle; Euler-Eytelwein: the tension at the finger is T e^-+a). Both reduce to
+        a T for small a."""
+        a = self.tendon_wrap
+        capstan = np.where(speed_m_s < 0.0, -np.expm1(-a), np.expm1(a))
+        return tension_N * (self.tendon_mu + capstan)
 
 
 class Effect(ABC):
@@ -83,6 +95,7 @@ class Effect(ABC):
     kind = "joint"            # joint | exo_joint | exotendon | body | muscle | channel
     description = ""
     params: tuple[Param, ...] = ()
+    screened = True           # False: a second functional form, tried against its family's screened form
 
     # --- where it can be -------------------------------------------------------------------------
     def locations(self, model: mujoco.MjModel, exotendons: list[str]) -> list[str]:
@@ -302,6 +315,34 @@ class TendonFriction(Effect):
         return _span(visited[f"T_{location}"])
 
 
+class TendonFrictionCapstan(Effect):
+    """Tendon-sheath friction in the capstan form (Euler-Eytelwein): a cable sliding over a curved sheath
+    with friction coefficient mu over a wrap angle theta delivers T e^(-mu theta) at the finger while the
+    motor pulls it in and T e^(+mu theta) while the finger draws it out, T the motor-side tension
+    (Kaneko et al. 1991; Palli & Melchiorri 2006). A second form of ``tendon_friction`` (its linearised
+    form, mu T both ways, is the case mu theta -> 0); the workflow chooses between the forms on the
+    held-out trials. Acts as the exotendon's ``frictionloss``, set each step for the sliding direction."""
+    name = "tendon_friction_capstan"
+    family = "tendon_friction"
+    kind = "exotendon"
+    description = "exotendon friction, capstan form T e^(-+mu theta) (direction-dependent, exponential)"
+    params = (Param("mu_wrap", "-", 0.0, 1.5, 0.3),)
+    mjcf = False
+    screened = False               # screens as its linear form (the same regressor): tried in form selection
+
+    def install(self, plan, location, p):
+        plan.tendon_wrap[plan.exotendons.index(location)] += p["mu_wrap"]
+
+    def regressors(self, ctx, location, shape):
+        return LIBRARY["tendon_friction"].regressors(ctx, location, shape)
+
+    def curve(self, p, grid, model, location):
+        return -np.expm1(-p["mu_wrap"]) * grid        # the friction force while the motor pulls, N
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"T_{location}"])
+
+
 class CableSlack(Effect):
     """Backlash in an exotendon: with the tension measured at the motor, the first T0 of it goes into
     taking up the cable's slack (against the sheath's return spring), so the finger feels
@@ -462,8 +503,20 @@ class PassiveMuscleScale(ConstantEffect):
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
-    NonlinearPassiveStiffness(), JointDamping(), CoulombFriction(), TendonFriction(), ActuatorInertia(),
-    InterfaceCompliance(), JointOffset(), SegmentMass(), SensorOffset(), CableSlack(), PassiveMuscleScale())}
+    NonlinearPassiveStiffness(), JointDamping(), CoulombFriction(), TendonFriction(), TendonFrictionCapstan(),
+    ActuatorInertia(), InterfaceCompliance(), JointOffset(), SegmentMass(), SensorOffset(), CableSlack(),
+    PassiveMuscleScale())}
+
+
+def family_of(name: str) -> str:
+    """The effect an effect's form belongs to (``tendon_friction_capstan`` -> ``tendon_friction``)."""
+    return getattr(LIBRARY[name], "family", name)
+
+
+def forms_of(name: str) -> list[str]:
+    """Every form in the library of the effect ``name`` is a form of (itself included)."""
+    family = family_of(name)
+    return [n for n in LIBRARY if family_of(n) == family]
 
 
 @dataclass

@@ -59,6 +59,7 @@ CASES = (
     MatrixCase("joint_damping", "mcp", {"c_Nms": 1e-3, "exponent": 1.0}, {"c_Nms": 3e-3, "exponent": 1.0}),
     MatrixCase("coulomb_friction", "dip", {"f_Nm": 6e-4}, {"f_Nm": 1.5e-3}),
     MatrixCase("tendon_friction", "TFP", {"mu": 0.1}, {"mu": 0.3}),
+    MatrixCase("tendon_friction_capstan", "TFP", {"mu_wrap": 0.2}, {"mu_wrap": 0.6}),
     MatrixCase("actuator_inertia", "mcp", {"inertia_kgm2": 5e-5}, {"inertia_kgm2": 1.5e-4}),
     MatrixCase("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.01}, {"k_Nm_per_rad": 0.03}),
     MatrixCase("joint_offset", "pip", {"delta_rad": 0.05}, {"delta_rad": 0.15}),

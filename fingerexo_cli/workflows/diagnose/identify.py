@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.io.measured import MeasuredTrial
-from fingerexo_cli.model.effects import LIBRARY, EffectInstance, make_plan
+from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, forms_of, make_plan
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
 from fingerexo_cli.workflows.diagnose.noise import NoiseModel, gain_sd
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
@@ -166,6 +166,7 @@ class Diagnosis:
     timing_s: dict[str, float]
     noise_sd_rad: float
     noise: dict = field(default_factory=dict)
+    forms: list[dict] = field(default_factory=list)     # model selection between forms of a named effect
 
 
 def _score(c: Candidate, use_heldout: bool) -> float:
@@ -213,7 +214,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
                         _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
     chosen, chosen_sd, current = [], [], nominal
-    table, steps = [], []
+    table, steps, forms = [], [], []
     runner_up, distinguishable = None, True
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
@@ -237,7 +238,11 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                               "screen_reduction": s.reduction, "score": None, "bic": None, "heldout_rms": None,
                               "parameters": s.parameters})
             refined.sort(key=lambda c: _score(c, use_heldout))
-            best = refined[0]
+            best, selection = _select_form(pool, model, exotendons, base + chosen, refined[0], fit_trials,
+                                           heldout_trials, outputs, use_heldout, noise)
+            if selection:
+                forms.append(selection)
+                refined[0] = best
             significant = _significant(current, best, use_heldout, noise)
             steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
                           "score_before": _score(current, use_heldout), "score_after": _score(best, use_heldout)})
@@ -265,7 +270,8 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
         ctx.residual = residual_backup
         pool.close() if finished else pool.kill()
     return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
-                     {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma, noise.as_dict())
+                     {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma, noise.as_dict(),
+                     [f for f in forms if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
 
 
 def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
@@ -274,6 +280,34 @@ def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
     if inst.name == "joint_damping" and n is not None and abs(n - 1.0) <= 2.0 * sd.get("exponent", 0.0):
         return EffectInstance(inst.name, inst.location, inst.parameters | {"exponent": 1.0})
     return inst
+
+
+def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_trials, heldout_trials, outputs,
+                 use_heldout: bool, noise: NoiseModel) -> tuple[Candidate, dict | None]:
+    """Model selection between the functional forms of the best candidate's effect (tendon friction:
+    linear or capstan): every other form is fitted at the same location (started from the best's
+    parameter where the forms have one each), and the one with the lower held-out error (BIC without
+    held-out trials) is kept. The evidence: each form's score and held-out RMS, and how many noise SDs
+    the runner-up form is behind (``distinguishable`` below Z_DISTINCT: the data cannot tell the forms
+    apart; the better one is kept all the same)."""
+    forms = [f for f in forms_of(best.new.name) if f != best.new.name]
+    if not forms:
+        return best, None
+    value = list(best.new.parameters.values())
+    starts = []
+    for form in forms:
+        params = LIBRARY[form].params
+        start = {params[0].name: min(max(value[0], params[0].lo), params[0].hi)} if len(params) == 1 == len(value) else {}
+        starts.append(EffectInstance(form, best.new.location, start))
+    others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
+    ranked = sorted([best, *others], key=lambda c: _score(c, use_heldout))
+    winner, second = ranked[0], ranked[1]
+    z = (paired_z(second.heldout_r, winner.heldout_r, noise) if use_heldout else (second.bic - winner.bic) / 2.0)
+    evidence = [{"form": c.new.name, "parameters": c.new.parameters, "score": _score(c, use_heldout), "bic": c.bic,
+                 "heldout_rms": float(np.sqrt(c.heldout_mse)) if use_heldout else None} for c in ranked]
+    return winner, {"family": family_of(best.new.name), "location": best.new.location, "chosen": winner.new.name,
+                    "forms": evidence, "z_behind": float(z), "distinguishable": bool(z >= Z_DISTINCT),
+                    "judged_on": "held-out error" if use_heldout else "BIC"}
 
 
 def _distinct_top(screened: list[ScreenResult], n: int) -> list[ScreenResult]:

@@ -91,9 +91,12 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     measured = np.array([trial.tension_N[e] for e in names])
     slack = np.array([plan.slack_N[plan.exotendons.index(e)] if e in plan.exotendons else 0.0 for e in names])
     tension = np.maximum(np.array([np.interp(sim_t, trial.time_s, row) for row in measured]) - slack[:, None], 0.0).T
-    mu = np.array([plan.tendon_mu[plan.exotendons.index(e)] if e in plan.exotendons else 0.0 for e in names])
-    friction_tendons, friction_mu = tendon[mu > 0], mu[mu > 0]
-    friction_cols = np.nonzero(mu > 0)[0]
+    index = [plan.exotendons.index(e) if e in plan.exotendons else -1 for e in names]
+    mu = np.array([plan.tendon_mu[i] if i >= 0 else 0.0 for i in index])
+    wrap = np.array([plan.tendon_wrap[i] if i >= 0 else 0.0 for i in index])
+    rubbing = (mu > 0) | (wrap > 0)
+    friction_tendons, friction_cols = tendon[rubbing], np.nonzero(rubbing)[0]
+    rub = Plan(model=m, exotendons=[names[c] for c in friction_cols], tendon_mu=mu[rubbing], tendon_wrap=wrap[rubbing])
     excitation = (np.array([np.interp(sim_t, trial.time_s, trial.excitation[n]) for n in trial.excitation]).T
                   if muscle_ids.size else np.zeros((n_steps, 0)))
     if muscle_ids.size:
@@ -108,7 +111,7 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     nl_ke, nl_kf, nl_w = np.array(plan.nl_k_ext), np.array(plan.nl_k_flex), np.array(plan.nl_width)
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
-    has_nl, has_pd, has_friction = nl_dof.size > 0, pd_dof.size > 0, friction_mu.size > 0
+    has_nl, has_pd, has_friction = nl_dof.size > 0, pd_dof.size > 0, friction_cols.size > 0
 
     jac = np.zeros((m.ntendon, m.nv))
     columns = np.array([named(m).qpos(j) for j in joints], dtype=int)
@@ -129,7 +132,8 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
             speed = np.maximum(np.abs(data.qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n
         if has_friction:
-            m.tendon_frictionloss[friction_tendons] = friction_mu * tension[k, friction_cols]
+            m.tendon_frictionloss[friction_tendons] = rub.tendon_friction_N(tension[k, friction_cols],
+                                                                             data.ten_velocity[friction_tendons])
         data.qfrc_applied[:] = qfrc
         if muscle_ids.size:
             data.ctrl[muscle_ids] = excitation[k]

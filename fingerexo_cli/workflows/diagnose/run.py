@@ -78,6 +78,7 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
             "distinguishable": d.distinguishable,
             "noise_sd_rad": d.noise_sd_rad,
             "noise": d.noise,
+            "form_selection": d.forms,
             "candidates": d.candidates,
             "steps": d.steps,
             "where": where(judged, nominal, d.outputs),

@@ -205,7 +205,7 @@ def screen_candidate(ctx: ScreenContext, effect: Effect, location: str) -> Scree
 def screen(ctx: ScreenContext, effects: list[str] | None = None) -> list[ScreenResult]:
     """Every effect at every location, best (lowest residual) first."""
     results = []
-    for name in effects or list(LIBRARY):
+    for name in effects or [n for n, e in LIBRARY.items() if e.screened]:
         effect = LIBRARY[name]
         for location in effect.locations(ctx.model, ctx.exotendons):
             results.append(screen_candidate(ctx, effect, location))

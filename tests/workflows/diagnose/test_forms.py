@@ -1,0 +1,74 @@
+"""Functional forms and pairs: tendon friction in the capstan form is named as tendon friction at the
+right exotendon, its form chosen over the linearised one with the evidence, and the gap closes to the
+noise floor; the linear form is chosen where it is the truth; a Coulomb friction beside a stronger
+non-linear stiffness at another joint: both named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fingerexo_cli.model.effects import LIBRARY, EffectInstance, Plan, family_of, forms_of, make_plan
+from fingerexo_cli.workflows.diagnose.identify import diagnose
+from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
+from fingerexo_cli.workflows.diagnose.synth import synthesize
+from tests.support.matrix import rig_model
+
+EXO = ["TFD", "TFP", "TE"]
+DURATION_S = 4.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return rig_model()
+
+
+def _diagnose(model, hidden, noise_deg=0.2):
+    fit = [synthesize(model, EXO, DURATION_S, noise_deg=noise_deg, seed=s, effects=hidden) for s in (11, 12)]
+    held = [synthesize(model, EXO, DURATION_S, noise_deg=noise_deg, seed=13, effects=hidden)]
+    return diagnose(model, EXO, fit, held, workers=2)
+
+
+def test_the_capstan_friction_law_and_its_linear_limit(model):
+    """Euler-Eytelwein: the finger gets T e^-a while the motor reels in (friction T (1 - e^-a)) and T e^a
+    while the finger draws the cable out (T (e^a - 1)); for small a both are the linear form's a T."""
+    plan = make_plan(model, EXO, [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.6})])
+    tension, speed = np.array([0.0, 10.0, 0.0]), np.array([0.0, -0.01, 0.0])
+    np.testing.assert_allclose(plan.tendon_friction_N(tension, speed)[1], 10.0 * (1 - np.exp(-0.6)))
+    np.testing.assert_allclose(plan.tendon_friction_N(tension, -speed)[1], 10.0 * (np.exp(0.6) - 1))
+    small = Plan(model, EXO, tendon_wrap=np.array([0.0, 1e-4, 0.0]))
+    linear = Plan(model, EXO, tendon_mu=np.array([0.0, 1e-4, 0.0]))
+    for v in (speed, -speed):
+        np.testing.assert_allclose(small.tendon_friction_N(tension, v), linear.tendon_friction_N(tension, v), rtol=1e-4)
+    assert family_of("tendon_friction_capstan") == "tendon_friction"
+    assert forms_of("tendon_friction") == ["tendon_friction", "tendon_friction_capstan"]
+    assert not LIBRARY["tendon_friction_capstan"].screened
+
+
+def test_capstan_friction_is_named_as_tendon_friction_at_its_exotendon_and_closes_to_the_noise(model):
+    d = _diagnose(model, [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.6})])
+    assert [(family_of(e.name), e.location) for e in d.effects] == [("tendon_friction", "TFP")]
+    assert d.effects[0].name == "tendon_friction_capstan"
+    assert d.effects[0].parameters["mu_wrap"] == pytest.approx(0.6, rel=0.1)
+    [selection] = d.forms
+    assert selection["chosen"] == "tendon_friction_capstan" and selection["distinguishable"]
+    rms = {f["form"]: f["heldout_rms"] for f in selection["forms"]}
+    assert rms["tendon_friction"] > 2 * rms["tendon_friction_capstan"]      # the linear form does not fit
+    floor = EXPLAINED_FACTOR * d.noise_sd_rad
+    assert max(d.final.heldout_rms.values()) <= floor, (d.final.heldout_rms, floor)   # at the noise floor
+
+
+def test_the_linear_form_is_chosen_where_it_is_the_truth(model):
+    d = _diagnose(model, [EffectInstance("tendon_friction", "TFP", {"mu": 0.3})])
+    assert [(e.name, e.location) for e in d.effects] == [("tendon_friction", "TFP")]
+    [selection] = d.forms
+    assert selection["chosen"] == "tendon_friction" and selection["distinguishable"]
+
+
+def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_too(model):
+    hidden = [EffectInstance("coulomb_friction", "mcp", {"f_Nm": 1.5e-3}),
+              EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3})]
+    d = _diagnose(model, hidden, noise_deg=0.4)
+    assert {(e.name, e.location) for e in d.effects} == {("coulomb_friction", "mcp"), ("nonlinear_passive_stiffness", "pip")}
+    friction = next(e for e in d.effects if e.name == "coulomb_friction")
+    assert friction.parameters["f_Nm"] == pytest.approx(1.5e-3, rel=0.1)
