@@ -123,6 +123,9 @@ class PassiveEffects:
         if dof.size:
             q = d.qpos[qadr.astype(int)]
             d.qfrc_passive[dof.astype(int)] += ke * np.exp(-(q - lo) / w) - kf * np.exp((q - hi) / w)
+        plan = self.plan
+        if plan.st_dof:
+            m.dof_frictionloss[plan.st_dof] = plan.stribeck_frictionloss(d.qvel[plan.st_dof])
         pdof, c, n = self.pd
         if pdof.size:
             v = d.qvel[pdof.astype(int)]

@@ -59,6 +59,11 @@ class Plan:
     pd_base: list[float] = field(default_factory=list)
     pd_coef: list[float] = field(default_factory=list)
     pd_exp: list[float] = field(default_factory=list)
+    st_dof: list[int] = field(default_factory=list)          # Stribeck friction: dof_frictionloss set per step
+    st_base: list[float] = field(default_factory=list)
+    st_coulomb: list[float] = field(default_factory=list)
+    st_static: list[float] = field(default_factory=list)
+    st_speed: list[float] = field(default_factory=list)
     tendon_mu: np.ndarray = None                             # per exotendon: friction force = mu * tension
     tendon_wrap: np.ndarray = None                           # per exotendon: capstan mu * wrap angle (rad)
     slack_N: np.ndarray = None                               # per exotendon: tension taken up by slack
@@ -77,7 +82,14 @@ class Plan:
 
     @property
     def per_step(self) -> bool:
-        return bool(self.nl_dof or self.pd_dof or np.any(self.tendon_mu) or np.any(self.tendon_wrap))
+        return bool(self.nl_dof or self.pd_dof or self.st_dof or np.any(self.tendon_mu)
+                    or np.any(self.tendon_wrap))
+
+    def stribeck_frictionloss(self, speed: np.ndarray) -> np.ndarray:
+        """The friction level of the Stribeck dofs at joint speeds ``speed``: f_c + (f_s - f_c) e^-(v/v_s)^2
+        on top of the dof's own frictionloss (the breakaway level f_s at rest, f_c when sliding fast)."""
+        c, st, vs = (np.asarray(x) for x in (self.st_coulomb, self.st_static, self.st_speed))
+        return np.asarray(self.st_base) + c + (st - c) * np.exp(-(speed / vs) ** 2)
 
     def tendon_friction_N(self, tension_N: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
         """Friction force (>= 0, opposing the sliding) on each exotendon for its motor-side tension and
@@ -287,6 +299,39 @@ class CoulombFriction(Effect):
 
     def curve_axis(self, visited, location):
         return np.array([-1.0, 1.0])
+
+
+class CoulombFrictionStribeck(Effect):
+    """Dry friction with the Stribeck effect: a breakaway moment f_s = ratio x f_c at rest that falls to
+    the Coulomb level f_c as the joint slides faster than v_s (f(v) = f_c + (f_s - f_c) e^-(v/v_s)^2;
+    Armstrong-Helouvry et al. 1994). A form of ``coulomb_friction`` (ratio 1 is that form). Acts as the dof's
+    ``frictionloss`` set each step for the joint's speed (a constraint: sticking is resolved exactly)."""
+    name = "coulomb_friction_stribeck"
+    family = "coulomb_friction"
+    kind = "joint"
+    description = "dry joint friction with a Stribeck breakaway peak"
+    params = (Param("f_Nm", "N m", 0.0, 0.05, 2e-3), Param("ratio", "-", 1.0, 4.0, 2.0, shape=True),
+              Param("v_s_rad_s", "rad/s", 0.02, 2.0, 0.3, shape=True))
+    mjcf = False
+    screened = False
+
+    def install(self, plan, location, p):
+        dof = _dof(plan.model, location)
+        plan.st_dof.append(dof)
+        plan.st_base.append(float(plan.model.dof_frictionloss[dof]))
+        plan.st_coulomb.append(p["f_Nm"])
+        plan.st_static.append(p["f_Nm"] * p["ratio"])
+        plan.st_speed.append(p["v_s_rad_s"])
+
+    def regressors(self, ctx, location, shape):
+        return LIBRARY["coulomb_friction"].regressors(ctx, location, shape)
+
+    def curve(self, p, grid, model, location):
+        level = p["f_Nm"] * (1 + (p["ratio"] - 1) * np.exp(-(grid / p["v_s_rad_s"]) ** 2))
+        return -level * np.sign(grid)
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"v_{location}"])
 
 
 class TendonFriction(Effect):
@@ -503,7 +548,8 @@ class PassiveMuscleScale(ConstantEffect):
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
-    NonlinearPassiveStiffness(), JointDamping(), CoulombFriction(), TendonFriction(), TendonFrictionCapstan(),
+    NonlinearPassiveStiffness(), JointDamping(), CoulombFriction(), CoulombFrictionStribeck(),
+    TendonFriction(), TendonFrictionCapstan(),
     ActuatorInertia(), InterfaceCompliance(), JointOffset(), SegmentMass(), SensorOffset(), CableSlack(),
     PassiveMuscleScale())}
 

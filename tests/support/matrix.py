@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from scipy.signal import savgol_filter
 
-from fingerexo_cli.model.effects import EffectInstance, curve_of
+from fingerexo_cli.model.effects import EffectInstance, family_of
 from fingerexo_cli.workflows.diagnose.identify import diagnose, residuals
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.synth import synthesize
@@ -58,6 +58,8 @@ CASES = (
                {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3}),
     MatrixCase("joint_damping", "mcp", {"c_Nms": 1e-3, "exponent": 1.0}, {"c_Nms": 3e-3, "exponent": 1.0}),
     MatrixCase("coulomb_friction", "dip", {"f_Nm": 6e-4}, {"f_Nm": 1.5e-3}),
+    MatrixCase("coulomb_friction_stribeck", "dip", {"f_Nm": 6e-4, "ratio": 2.5, "v_s_rad_s": 0.3},
+               {"f_Nm": 1.5e-3, "ratio": 2.5, "v_s_rad_s": 0.3}),
     MatrixCase("tendon_friction", "TFP", {"mu": 0.1}, {"mu": 0.3}),
     MatrixCase("tendon_friction_capstan", "TFP", {"mu_wrap": 0.2}, {"mu_wrap": 0.6}),
     MatrixCase("actuator_inertia", "mcp", {"inertia_kgm2": 5e-5}, {"inertia_kgm2": 1.5e-4}),
@@ -84,9 +86,12 @@ def visited(trial: MeasuredTrial) -> dict[str, np.ndarray]:
 
 
 def curve_error(fitted: EffectInstance, true: EffectInstance, model: mujoco.MjModel, truth: MeasuredTrial) -> float:
-    """RMS(fitted curve - true curve) / RMS(true curve) over the visited range."""
+    """RMS(fitted curve - true curve) / RMS(true curve) over the visited range (the true effect's axis: a
+    fitted effect of another form of the same effect is compared on it)."""
     seen = visited(truth)
-    a, b = curve_of(fitted, model, seen), curve_of(true, model, seen)
+    axis = true.effect.curve_axis(seen, true.location)
+    a = fitted.effect.curve(fitted.effect.defaults() | fitted.parameters, axis, model, fitted.location)
+    b = true.effect.curve(true.effect.defaults() | true.parameters, axis, model, true.location)
     return float(np.sqrt(np.mean((a - b) ** 2)) / max(np.sqrt(np.mean(b**2)), 1e-300))
 
 
@@ -106,14 +111,18 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
     g1 = float(np.sqrt(np.mean(residuals(model, exotendons, d.effects, [truth], d.outputs) ** 2)))
     named = {(e.name, e.location) for e in d.effects}
     wanted = {(e.name, e.location) for e in hidden}
+    families = {(family_of(e.name), e.location) for e in d.effects}
+    wanted_families = {(family_of(e.name), e.location) for e in hidden}
     errors = {}
     for h in hidden:
-        match = [e for e in d.effects if (e.name, e.location) == (h.name, h.location)]
+        match = [e for e in d.effects if (family_of(e.name), e.location) == (family_of(h.name), h.location)]
         errors[f"{h.name}@{h.location}"] = curve_error(match[0], h, model, truth) if match else float("nan")
     return {
         "hidden": [h.as_dict() for h in hidden], "named": [e.as_dict() for e in d.effects],
         "named_right": wanted <= named and (bool(wanted) or not named),
         "named_exactly": named == wanted,
+        "family_right": wanted_families <= families and (bool(wanted_families) or not families),
+        "forms": d.forms,
         "curve_error": errors, "gap_truth_before_rad": g0, "gap_truth_after_rad": g1,
         "gap_shrink": 1.0 - g1 / g0 if g0 > 0 else float("nan"),
         "runner_up": d.runner_up, "distinguishable": d.distinguishable, "wall_s": wall, "noise": d.noise,

@@ -40,6 +40,7 @@ Z_SIGNIFICANT = 4.0
 Z_DISTINCT = 2.0
 FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
 MAX_EFFECTS = 2
+FORM_CANDIDATES = 2          # the best refined candidates whose other functional forms are fitted too
 
 
 @dataclass
@@ -238,11 +239,14 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                               "screen_reduction": s.reduction, "score": None, "bic": None, "heldout_rms": None,
                               "parameters": s.parameters})
             refined.sort(key=lambda c: _score(c, use_heldout))
-            best, selection = _select_form(pool, model, exotendons, base + chosen, refined[0], fit_trials,
-                                           heldout_trials, outputs, use_heldout, noise)
-            if selection:
-                forms.append(selection)
-                refined[0] = best
+            for k in range(min(FORM_CANDIDATES, len(refined))):     # the best two effects, each in its best form
+                chosen_form, selection = _select_form(pool, model, exotendons, base + chosen, refined[k], fit_trials,
+                                                      heldout_trials, outputs, use_heldout, noise)
+                if selection:
+                    forms.append(selection)
+                    refined[k] = chosen_form
+            refined.sort(key=lambda c: _score(c, use_heldout))
+            best = refined[0]
             significant = _significant(current, best, use_heldout, noise)
             steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
                           "score_before": _score(current, use_heldout), "score_after": _score(best, use_heldout)})
@@ -287,9 +291,10 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     """Model selection between the functional forms of the best candidate's effect (tendon friction:
     linear or capstan): every other form is fitted at the same location (started from the best's
     parameter where the forms have one each), and the one with the lower held-out error (BIC without
-    held-out trials) is kept. The evidence: each form's score and held-out RMS, and how many noise SDs
-    the runner-up form is behind (``distinguishable`` below Z_DISTINCT: the data cannot tell the forms
-    apart; the better one is kept all the same)."""
+    held-out trials) is kept, or, among the forms within Z_DISTINCT noise SDs of it, the one with the
+    fewest parameters (the data cannot tell them apart: ``distinguishable`` false). The evidence: each
+    form's score and held-out RMS, and how many noise SDs the other forms are behind (``z_behind``; < 0:
+    the kept, simpler form is that far behind the best-scoring one)."""
     forms = [f for f in forms_of(best.new.name) if f != best.new.name]
     if not forms:
         return best, None
@@ -301,8 +306,15 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
         starts.append(EffectInstance(form, best.new.location, start))
     others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
     ranked = sorted([best, *others], key=lambda c: _score(c, use_heldout))
-    winner, second = ranked[0], ranked[1]
-    z = (paired_z(second.heldout_r, winner.heldout_r, noise) if use_heldout else (second.bic - winner.bic) / 2.0)
+
+    def behind(c: Candidate, lead: Candidate) -> float:
+        return paired_z(c.heldout_r, lead.heldout_r, noise) if use_heldout else (c.bic - lead.bic) / 2.0
+
+    # among the forms the data cannot tell from the best, the simplest (fewest parameters) is kept
+    within = [c for c in ranked if c is ranked[0] or behind(c, ranked[0]) < Z_DISTINCT]
+    winner = min(within, key=lambda c: (len(LIBRARY[c.new.name].params), _score(c, use_heldout)))
+    second = next(c for c in ranked if c is not winner)
+    z = behind(second, winner) if winner is ranked[0] else -behind(winner, ranked[0])
     evidence = [{"form": c.new.name, "parameters": c.new.parameters, "score": _score(c, use_heldout), "bic": c.bic,
                  "heldout_rms": float(np.sqrt(c.heldout_mse)) if use_heldout else None} for c in ranked]
     return winner, {"family": family_of(best.new.name), "location": best.new.location, "chosen": winner.new.name,

@@ -63,14 +63,15 @@ def replay_measured(model: mujoco.MjModel | Plan, trial: MeasuredTrial, exotendo
 
 @contextlib.contextmanager
 def _restored_per_step_values(m: mujoco.MjModel):
-    """The replay sets a power-law damping (``dof_damping``) and tendon friction (``tendon_frictionloss``)
-    on the plan's model each step: put them back afterwards, so every replay of a plan starts alike."""
-    damping, friction = m.dof_damping.copy(), m.tendon_frictionloss.copy()
+    """The replay sets a power-law damping (``dof_damping``), Stribeck friction (``dof_frictionloss``) and
+    tendon friction (``tendon_frictionloss``) on the plan's model each step: put them back afterwards, so every replay of a plan starts alike."""
+    damping, friction, dof_friction = m.dof_damping.copy(), m.tendon_frictionloss.copy(), m.dof_frictionloss.copy()
     try:
         yield
     finally:
         m.dof_damping[:] = damping
         m.tendon_frictionloss[:] = friction
+        m.dof_frictionloss[:] = dof_friction
 
 
 def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: list[str] | None) -> Replay:
@@ -112,6 +113,7 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
     has_nl, has_pd, has_friction = nl_dof.size > 0, pd_dof.size > 0, friction_cols.size > 0
+    st_dof = np.array(plan.st_dof, dtype=int)
 
     jac = np.zeros((m.ntendon, m.nv))
     columns = np.array([named(m).qpos(j) for j in joints], dtype=int)
@@ -131,6 +133,8 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
         if has_pd:
             speed = np.maximum(np.abs(data.qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n
+        if st_dof.size:
+            m.dof_frictionloss[st_dof] = plan.stribeck_frictionloss(data.qvel[st_dof])
         if has_friction:
             m.tendon_frictionloss[friction_tendons] = rub.tendon_friction_N(tension[k, friction_cols],
                                                                              data.ten_velocity[friction_tendons])

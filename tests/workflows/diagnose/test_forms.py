@@ -42,6 +42,7 @@ def test_the_capstan_friction_law_and_its_linear_limit(model):
         np.testing.assert_allclose(small.tendon_friction_N(tension, v), linear.tendon_friction_N(tension, v), rtol=1e-4)
     assert family_of("tendon_friction_capstan") == "tendon_friction"
     assert forms_of("tendon_friction") == ["tendon_friction", "tendon_friction_capstan"]
+    assert forms_of("coulomb_friction") == ["coulomb_friction", "coulomb_friction_stribeck"]
     assert not LIBRARY["tendon_friction_capstan"].screened
 
 
@@ -72,3 +73,13 @@ def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_
     assert {(e.name, e.location) for e in d.effects} == {("coulomb_friction", "mcp"), ("nonlinear_passive_stiffness", "pip")}
     friction = next(e for e in d.effects if e.name == "coulomb_friction")
     assert friction.parameters["f_Nm"] == pytest.approx(1.5e-3, rel=0.1)
+
+
+def test_a_plain_coulomb_friction_is_kept_in_its_simplest_form_when_the_stribeck_form_fits_no_better(model):
+    """Dry friction at DIP: the Stribeck form (two more parameters) fits the held-out trials within the
+    noise of the plain one, so the plain form is kept and the selection says the data cannot tell them."""
+    d = _diagnose(model, [EffectInstance("coulomb_friction", "dip", {"f_Nm": 1.5e-3})])
+    assert [(e.name, e.location) for e in d.effects] == [("coulomb_friction", "dip")]
+    [selection] = [f for f in d.forms if f["family"] == "coulomb_friction"]
+    assert selection["chosen"] == "coulomb_friction" and not selection["distinguishable"]
+    assert {f["form"] for f in selection["forms"]} == {"coulomb_friction", "coulomb_friction_stribeck"}
