@@ -170,6 +170,9 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
           noise_cutoff_hz: Optional[float] = typer.Option(None, "--noise-cutoff-hz", min=0.1, max=1000,
                                                           help="low-pass the noise here (an encoder's filter), Hz"),
           drift_deg: float = typer.Option(0.0, "--drift-deg", min=0, max=90, help="slow sensor drift (SD, deg)"),
+          load_cell_noise_n: Optional[float] = typer.Option(None, "--load-cell-noise-n", min=0, max=100,
+                                                            help="also write the finger-side tension a load "
+                                                                 "cell reads (force_finger_<EXO>), with this noise SD, N"),
           seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s (0.1-600)", min=0.1, max=600),
           rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz (1-10000, at most the model's "
@@ -203,7 +206,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
     if noise_cutoff_hz is not None and noise_cutoff_hz >= rate_hz / 2:
         raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
     trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
-                       effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg)
+                       effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
+                       load_cell_noise_N=load_cell_noise_n)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
     console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
 

@@ -1,8 +1,12 @@
 """Measured trials: CSV or Parquet with
 
 * ``time`` (s, strictly increasing);
-* inputs ``force_<EXOTENDON>`` (N, >= 0: the tension measured in each of TFD, TFP, TE) and optionally
-  ``ctrl_<MUSCLE>`` (excitation in [0, 1]; default 0, a relaxed finger as in passive rehabilitation);
+* inputs ``force_<EXOTENDON>`` (N, >= 0: the tension measured at the motor in each of TFD, TFP, TE) and
+  optionally ``ctrl_<MUSCLE>`` (excitation in [0, 1]; default 0, a relaxed finger as in passive
+  rehabilitation);
+* optionally ``force_finger_<EXOTENDON>`` (N, >= 0): the tension a load cell at the finger's end of the
+  cable measures. Where it is given, the finger is driven by it (the transmission between motor and
+  finger is measured, not modelled), and the transmission itself is identified from the two tensions;
 * outputs ``q_<JOINT>`` (rad) for any of the model's joints, inside the joint's range.
 
 Inputs are smooth signals sampled at the trial rate; the replay interpolates them linearly. Anything
@@ -12,7 +16,7 @@ joint's range) is a one-line :class:`DataError` naming the file, the column and 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -36,10 +40,12 @@ class MeasuredTrial:
     tension_N: dict[str, np.ndarray]       # exotendon -> tension
     excitation: dict[str, np.ndarray]      # muscle -> excitation
     angle_rad: dict[str, np.ndarray]       # joint -> angle
+    finger_tension_N: dict[str, np.ndarray] = field(default_factory=dict)   # exotendon -> load-cell tension
 
     def to_frame(self) -> pd.DataFrame:
         columns = {"time": self.time_s}
         columns.update({f"force_{k}": v for k, v in self.tension_N.items()})
+        columns.update({f"force_finger_{k}": v for k, v in self.finger_tension_N.items()})
         columns.update({f"ctrl_{k}": v for k, v in self.excitation.items()})
         columns.update({f"q_{k}": v for k, v in self.angle_rad.items()})
         return pd.DataFrame(columns)
@@ -69,13 +75,13 @@ def read_measured(path: Path | str, model: mujoco.MjModel, exotendons: list[str]
     if "time" not in frame.columns:
         raise DataError(f"{path}: column 'time' is missing")
     for column in frame.columns:
-        kind, _, name = column.partition("_")
-        allowed = {"force": set(exotendons), "ctrl": muscles, "q": set(joints)}
+        kind, name = _kind_of(column)
+        allowed = {"force": set(exotendons), "force_finger": set(exotendons), "ctrl": muscles, "q": set(joints)}
         if column == "time":
             continue
         if kind not in allowed or name not in allowed[kind]:
             raise DataError(f"{path}: unknown column '{column}' (allowed: time, force_<{'|'.join(exotendons)}>, "
-                            f"ctrl_<muscle>, q_<joint>)")
+                            f"force_finger_<exotendon>, ctrl_<muscle>, q_<joint>)")
     for column in frame.columns:
         values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
         bad = np.nonzero(~np.isfinite(values))[0]
@@ -87,15 +93,15 @@ def read_measured(path: Path | str, model: mujoco.MjModel, exotendons: list[str]
     if steps.size:
         raise DataError(f"{path}: column 'time', row {steps[0] + 2}: time does not increase "
                         f"({time[steps[0]]:g} then {time[steps[0] + 1]:g})")
-    tension, excitation, angle = {}, {}, {}
+    tension, excitation, angle, finger = {}, {}, {}, {}
     for column in frame.columns:
-        kind, _, name = column.partition("_")
+        kind, name = _kind_of(column)
         values = frame[column].to_numpy()
-        if kind == "force":
+        if kind in ("force", "force_finger"):
             neg = np.nonzero(values < 0)[0]
             if neg.size:
                 raise DataError(f"{path}: column '{column}', row {neg[0] + 1}: negative tension {values[neg[0]]:g} N")
-            tension[name] = values
+            (tension if kind == "force" else finger)[name] = values
         elif kind == "ctrl":
             out = np.nonzero((values < 0) | (values > 1))[0]
             if out.size:
@@ -120,12 +126,20 @@ def read_measured(path: Path | str, model: mujoco.MjModel, exotendons: list[str]
     if time[-1] - time[0] < MIN_SECONDS:
         raise DataError(f"{path}: {len(time)} rows over {time[-1] - time[0]:g} s; a measured trial needs at least "
                         f"{MIN_SECONDS:g} s of samples")
-    for name, values in tension.items():
+    for name, values in {**tension, **{f"finger_{k}": v for k, v in finger.items()}}.items():
         high = np.nonzero(values > MAX_TENSION_N)[0]
         if high.size:
             raise DataError(f"{path}: column 'force_{name}', row {high[0] + 1}: tension {values[high[0]]:g} N above "
                             f"{MAX_TENSION_N:g} N (a unit error?)")
-    return MeasuredTrial(path, time, tension, excitation, angle)
+    return MeasuredTrial(path, time, tension, excitation, angle, finger)
+
+
+def _kind_of(column: str) -> tuple[str, str]:
+    """('force_finger', TFD) for force_finger_TFD, ('force', TFD) for force_TFD, ('q', mcp), ..."""
+    if column.startswith("force_finger_"):
+        return "force_finger", column.removeprefix("force_finger_")
+    kind, _, name = column.partition("_")
+    return kind, name
 
 
 def write_measured(path: Path | str, trial: MeasuredTrial) -> Path:

@@ -33,6 +33,7 @@ from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, form
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
 from fingerexo_cli.workflows.diagnose.noise import NoiseModel, gain_sd
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
+from fingerexo_cli.workflows.diagnose.transmission import TRANSMISSION_EFFECTS
 from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, screen
 
 MIN_GAIN = 0.05
@@ -208,6 +209,8 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
 
     nominal_r = residuals(model, exotendons, base, fit_trials, outputs, FIT_STRIDE)
     nominal_held = residuals(model, exotendons, base, heldout_trials, outputs) if use_heldout else None
+    # where a load cell measures the finger-side tension, the transmission is not an angle effect
+    load_cells = {e for e in exotendons if all(e in t.finger_tension_N for t in fit_trials + heldout_trials)}
     judged = heldout_trials if use_heldout else fit_trials
     noise = estimate_noise(nominal_held if use_heldout else residuals(model, exotendons, base, fit_trials, outputs),
                            len(judged[0].time_s), 1.0 / float(np.median(np.diff(judged[0].time_s))))
@@ -223,7 +226,8 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     try:
         for step in range(max_effects):
             screened = [s for s in screen(ctx, effects)
-                        if (s.name, s.location) not in {(c.name, c.location) for c in chosen}]
+                        if (s.name, s.location) not in {(c.name, c.location) for c in chosen}
+                        and not (s.name in TRANSMISSION_EFFECTS and s.location in load_cells)]
             top = _distinct_top(screened, n_refine)
             jobs = [(model, exotendons, base + chosen, s.instance(), fit_trials, heldout_trials, outputs) for s in top]
             refined = pool.map(_refine_job, jobs)

@@ -30,6 +30,7 @@ class Replay:
     time_s: np.ndarray
     angle_rad: dict[str, np.ndarray]
     velocity_rad_s: dict[str, np.ndarray] | None = None
+    delivered_N: dict[str, np.ndarray] | None = None     # per exotendon: the tension that reached the finger
 
     def residual(self, trial: MeasuredTrial) -> dict[str, np.ndarray]:
         """measured - simulated, per output channel present in both."""
@@ -89,10 +90,12 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     dt = m.opt.timestep
     n_steps = int(np.ceil((trial.time_s[-1] - t0) / dt)) + 1
     sim_t = t0 + dt * np.arange(n_steps)
-    measured = np.array([trial.tension_N[e] for e in names])
-    slack = np.array([plan.slack_N[plan.exotendons.index(e)] if e in plan.exotendons else 0.0 for e in names])
+    # a load cell at the finger gives the delivered tension: the transmission (slack, friction) is measured
+    measured = np.array([trial.finger_tension_N.get(e, trial.tension_N[e]) for e in names])
+    index = [plan.exotendons.index(e) if e in plan.exotendons and e not in trial.finger_tension_N else -1
+             for e in names]
+    slack = np.array([plan.slack_N[i] if i >= 0 else 0.0 for i in index])
     tension = np.maximum(np.array([np.interp(sim_t, trial.time_s, row) for row in measured]) - slack[:, None], 0.0).T
-    index = [plan.exotendons.index(e) if e in plan.exotendons else -1 for e in names]
     mu = np.array([plan.tendon_mu[i] if i >= 0 else 0.0 for i in index])
     wrap = np.array([plan.tendon_wrap[i] if i >= 0 else 0.0 for i in index])
     rubbing = (mu > 0) | (wrap > 0)
@@ -120,6 +123,8 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     vcolumns = np.array([named(m).dof(j) for j in joints], dtype=int)
     sim_q = np.zeros((n_steps, len(joints)))
     sim_v = np.zeros((n_steps, len(joints)))
+    sim_delivered = np.zeros((n_steps, len(names)))
+    friction_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     rownnz, rowadr, colind = m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind
     for k in range(n_steps):
         mujoco.mj_step1(m, data)
@@ -142,10 +147,19 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
         if muscle_ids.size:
             data.ctrl[muscle_ids] = excitation[k]
         mujoco.mj_step2(m, data)
+        # the friction constraint's force along a cable (+: lengthening) takes its share off the pull
+        sim_delivered[k] = tension[k]
+        if has_friction and data.nefc:
+            rows = np.nonzero(data.efc_type == friction_type)[0]
+            for row in rows:
+                col = np.nonzero(tendon == data.efc_id[row])[0]
+                if col.size:
+                    sim_delivered[k, col[0]] -= data.efc_force[row]
     angles, velocities = {}, {}
     finite = np.all(np.isfinite(sim_q))
     for i, j in enumerate(joints):
         q = np.interp(trial.time_s, sim_t, sim_q[:, i]) if finite else np.full(len(trial.time_s), np.nan)
         angles[j] = q + plan.sensor_offset_rad.get(j, 0.0)
         velocities[j] = np.interp(trial.time_s, sim_t, sim_v[:, i]) if finite else np.full(len(trial.time_s), np.nan)
-    return Replay(trial.time_s.copy(), angles, velocities)
+    delivered = {e: np.interp(trial.time_s, sim_t, sim_delivered[:, i]) for i, e in enumerate(names)}
+    return Replay(trial.time_s.copy(), angles, velocities, delivered)

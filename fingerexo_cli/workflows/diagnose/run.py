@@ -25,6 +25,7 @@ from fingerexo_cli.io.store import claimed_folder, save_figure, write_text  # no
 from fingerexo_cli.model.augment import listed_effects, write_augmented  # noqa: E402
 from fingerexo_cli.model.build import load_model  # noqa: E402
 from fingerexo_cli.model.effects import make_plan  # noqa: E402
+from fingerexo_cli.workflows.diagnose.transmission import fit_transmission  # noqa: E402
 from fingerexo_cli.names import EXOTENDONS  # noqa: E402
 from fingerexo_cli.workflows.diagnose.identify import Diagnosis, diagnose  # noqa: E402
 from fingerexo_cli.workflows.diagnose.replay import replay_measured  # noqa: E402
@@ -79,6 +80,7 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
             "noise_sd_rad": d.noise_sd_rad,
             "noise": d.noise,
             "form_selection": d.forms,
+            "transmission": fit_transmission(model, exotendons, fit + held),
             "candidates": d.candidates,
             "steps": d.steps,
             "where": where(judged, nominal, d.outputs),

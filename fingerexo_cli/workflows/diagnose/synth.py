@@ -60,11 +60,14 @@ def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitu
 def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float = 10.0, rate_hz: float = 100.0,
                noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
                path: Path | None = None, effects: list[EffectInstance] | None = None,
-               noise_cutoff_hz: float | None = None, drift_deg: float = 0.0) -> MeasuredTrial:
+               noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
+               load_cell_noise_N: float | None = None) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
     or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
-    ``drift_deg`` (:func:`.noise.colored`)."""
+    ``drift_deg`` (:func:`.noise.colored`). ``load_cell_noise_N`` (not None) adds the finger-side tension a
+    load cell would read (``force_finger_<EXO>``: the tension that reached the finger in the simulation, after
+    the hidden slack and friction, plus Gaussian noise of that SD)."""
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
     held = dict(zip(exotendons, holding_tensions(model, exotendons)))
@@ -78,4 +81,8 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     else:
         angles = {j: q + colored(rng, len(q), noise, rate_hz, noise_cutoff_hz, drift)
                   for j, q in simulated.angle_rad.items()}
-    return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles)
+    finger = {}
+    if load_cell_noise_N is not None:       # what reached the finger in the simulation (slack and friction)
+        finger = {e: np.maximum(simulated.delivered_N[e] + rng.normal(0.0, load_cell_noise_N, len(time)), 0.0)
+                  for e in exotendons}
+    return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles, finger)
