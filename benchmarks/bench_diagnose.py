@@ -7,7 +7,19 @@ of the true one (at 0.2 deg); held-out gap against the noise-free truth shrunk b
 hidden effect in 10 seeds (``none`` expected in >= 9), two effects hidden at once, and the run time
 of ``diagnose`` on 3 trials of 10 s. Prints tables and writes ``results/bench_diagnose.json``.
 
-    python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...]
+Extended blocks (``--blocks a b c d``; ``--blocks base`` is the matrix above), each scored "right" as the
+issue's matrix asks (the effect's family and location named, or ``partial`` where that is the truth):
+
+* (a) forms: each effect that has a second functional form in the library, hidden in that form
+  (tendon friction in the capstan form, Coulomb friction with a Stribeck peak), 0.2 and 1 deg;
+* (b) pairs: two effects at two different locations, every pair of the library's screened effects
+  (``--pairs N``: the first N pairs), 0.2 deg;
+* (c) coloured noise: every effect (large) under 0.4 deg of noise low-passed at 5 Hz plus 0.2 deg of
+  slow drift, and 10 clean seeds under the same noise (false positives);
+* (d) outside the library: a 50 ms transport delay between the measured and the delivered tension (the
+  right answer: ``partial``).
+
+    python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d] [--pairs N]
 """
 
 from __future__ import annotations
@@ -33,13 +45,97 @@ TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent"
                EffectInstance("cable_slack", "TE", {"slack_N": 0.5}))
 
 
+SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "dip"}
+COLOURED = dict(noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2)
+DELAY_S = 0.05
+
+
+def _right(r: dict, expect: str = "named") -> bool:
+    return r["verdict"] == "partial" if expect == "partial" else bool(r["family_right"])
+
+
+def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task) -> dict[str, list[dict]]:
+    """Blocks (a)-(d) of the module docstring: rows with 'block', 'case', 'right'."""
+    by_name = {c.name: c for c in CASES}
+    out: dict[str, list[dict]] = {}
+    if "a" in blocks:
+        out["a"] = []
+        for name, location in SECOND_FORMS.items():
+            for noise in NOISE_LEVELS_DEG:
+                r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise)
+                out["a"].append(r | {"case": f"{name}@{location}, {noise:g} deg", "right": _right(r)})
+                bar.advance(task)
+    if "b" in blocks:
+        screened = [c for c in CASES if c.name not in SECOND_FORMS]
+        pairs = [(x, y) for i, x in enumerate(screened) for y in screened[i + 1:] if x.location != y.location]
+        out["b"] = []
+        for x, y in pairs[:n_pairs]:
+            r = run_matrix_case(model, exo, [x.instance("large"), y.instance("large")], 0.2)
+            out["b"].append(r | {"case": f"{x.name}@{x.location} + {y.name}@{y.location}", "right": _right(r)})
+            bar.advance(task)
+    if "c" in blocks:
+        out["c"] = []
+        for case in CASES:
+            r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED)
+            out["c"].append(r | {"case": f"{case.name}@{case.location}", "right": _right(r)})
+            bar.advance(task)
+        for seed in range(10):
+            r = run_matrix_case(model, exo, [], seeds=(400 + 3 * seed, 401 + 3 * seed), heldout_seed=402 + 3 * seed,
+                                **COLOURED)
+            out["c"].append(r | {"case": f"clean, seed {seed}", "right": not r["named"], "clean": True})
+            bar.advance(task)
+    if "d" in blocks:
+        out["d"] = []
+        for noise in NOISE_LEVELS_DEG:
+            r = run_matrix_case(model, exo, [], noise, input_delay_s=DELAY_S)
+            out["d"].append(r | {"case": f"{1000 * DELAY_S:.0f} ms input delay, {noise:g} deg", "right": _right(r, "partial")})
+            bar.advance(task)
+    return out
+
+
+def block_tables(console, blocks: dict[str, list[dict]]) -> None:
+    titles = {"a": "(a) second functional forms", "b": "(b) two effects at two locations",
+              "c": "(c) coloured noise (0.4 deg low-passed at 5 Hz + 0.2 deg drift)",
+              "d": "(d) outside the library (right: partial)"}
+    for key, rows in blocks.items():
+        table = Table(title=titles[key])
+        for column in ("case", "named", "forms chosen", "verdict", "right", "s"):
+            table.add_column(column)
+        for r in rows:
+            forms = ", ".join(f"{f['chosen']}{'' if f['distinguishable'] else ' (~)'}" for f in r.get("forms", []))
+            table.add_row(r["case"], ", ".join(f"{e['name']}@{e['location']}" for e in r["named"]) or "none",
+                          forms or "-", r["verdict"], "yes" if r["right"] else "NO", f"{r['wall_s']:.0f}")
+        console.print(table)
+        effects = [r for r in rows if not r.get("clean")]
+        clean = [r for r in rows if r.get("clean")]
+        line = f"{titles[key]}: right {sum(r['right'] for r in effects)}/{len(effects)}"
+        if clean:
+            line += f"; clean data: false positives {sum(not r['right'] for r in clean)}/{len(clean)}"
+        line += f"; wall per case {max(r['wall_s'] for r in rows):.0f} s at most"
+        console.print(line)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="large magnitude, 0.2 deg only; 3 none seeds")
     parser.add_argument("--effects", nargs="*", default=None)
     parser.add_argument("--noise", nargs="*", type=float, default=None, help="noise levels, deg (default 0.2 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
+    parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d (module docstring)")
+    parser.add_argument("--pairs", type=int, default=None, help="block (b): the first N pairs")
     args = parser.parse_args()
+    if set(args.blocks) - {"base"}:
+        console, model = Console(), rig_model()
+        with Progress(console=console) as bar:
+            task = bar.add_task("identification matrix, extended blocks", total=None)
+            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task)
+        block_tables(console, blocks)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        path = args.out.with_name(args.out.stem + "_blocks.json")
+        path.write_text(json.dumps(blocks, indent=1, default=float))
+        console.print(f"wrote {path}")
+        if "base" not in args.blocks:
+            return
     console = Console()
     model = rig_model()
     exo = exotendons_of(model)

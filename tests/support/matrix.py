@@ -21,6 +21,7 @@ from scipy.signal import savgol_filter
 
 from fingerexo_cli.model.effects import EffectInstance, family_of
 from fingerexo_cli.workflows.diagnose.identify import diagnose, residuals
+from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 
@@ -97,13 +98,15 @@ def curve_error(fitted: EffectInstance, true: EffectInstance, model: mujoco.MjMo
 
 def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[EffectInstance], noise_deg: float,
              duration_s: float = 10.0, seeds=FIT_SEEDS, heldout_seed: int = HELDOUT_SEED,
-             workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0) -> dict:
+             workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
+             input_delay_s: float = 0.0) -> dict:
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed or drifting
     noise), diagnose, and score the result."""
-    noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg)
+    noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s)
     fit = [synthesize(model, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
     held = [synthesize(model, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
-    truth = synthesize(model, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden)
+    truth = synthesize(model, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
+                       input_delay_s=input_delay_s)
     start = time.perf_counter()
     d = diagnose(model, exotendons, fit, held, workers=workers)
     wall = time.perf_counter() - start
@@ -126,7 +129,18 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
         "curve_error": errors, "gap_truth_before_rad": g0, "gap_truth_after_rad": g1,
         "gap_shrink": 1.0 - g1 / g0 if g0 > 0 else float("nan"),
         "runner_up": d.runner_up, "distinguishable": d.distinguishable, "wall_s": wall, "noise": d.noise,
+        "verdict": verdict(d),
     }
+
+
+def verdict(d) -> str:
+    """The report's verdict (:func:`fingerexo_cli.workflows.diagnose.run.verdict_of`) from a diagnosis: explained
+    when every channel's held-out error after the named effects is within EXPLAINED_FACTOR noise SDs,
+    none when the nominal model already is, partial otherwise."""
+    floor = EXPLAINED_FACTOR * d.noise_sd_rad
+    if max(d.nominal.heldout_rms.values()) <= floor:
+        return "none"
+    return "explained" if d.effects and max(d.final.heldout_rms.values()) <= floor else "partial"
 
 
 def passes(result: dict, noise_deg: float) -> bool:

@@ -61,19 +61,22 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
                noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
                path: Path | None = None, effects: list[EffectInstance] | None = None,
                noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
-               load_cell_noise_N: float | None = None) -> MeasuredTrial:
+               load_cell_noise_N: float | None = None, input_delay_s: float = 0.0) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
     or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
     ``drift_deg`` (:func:`.noise.colored`). ``load_cell_noise_N`` (not None) adds the finger-side tension a
     load cell would read (``force_finger_<EXO>``: the tension that reached the finger in the simulation, after
-    the hidden slack and friction, plus Gaussian noise of that SD)."""
+    the hidden slack and friction, plus Gaussian noise of that SD). ``input_delay_s`` delays the tension that
+    reaches the model behind the one recorded (a transport delay of the rig: an effect outside the
+    library, for the workflow's ``partial`` verdict)."""
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
     held = dict(zip(exotendons, holding_tensions(model, exotendons)))
     base = {e: max(BASE_TENSION_N.get(e, 2.0) + held[e] - HOLD_REF_N.get(e, held[e]), MIN_BASE_N) for e in exotendons}
     tension = {e: multisine(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
-    start = MeasuredTrial(path or Path("synthetic"), time, tension, {}, {})
+    applied = {e: np.interp(time - input_delay_s, time, v) for e, v in tension.items()} if input_delay_s else tension
+    start = MeasuredTrial(path or Path("synthetic"), time, applied, {}, {})
     simulated = replay_measured(make_plan(model, exotendons, effects or []), start, exotendons, outputs)
     noise, drift = np.deg2rad(noise_deg), np.deg2rad(drift_deg)
     if noise_cutoff_hz is None and drift == 0:
