@@ -41,7 +41,7 @@ Z_SIGNIFICANT = 4.0
 Z_DISTINCT = 2.0
 FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
 MAX_EFFECTS = 2
-FORM_CANDIDATES = 2          # the best refined candidates whose other functional forms are fitted too
+FORM_CANDIDATES = 1          # the best refined candidates whose other functional forms are fitted too
 
 
 @dataclass

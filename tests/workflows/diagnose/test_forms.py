@@ -1,7 +1,8 @@
 """Functional forms and pairs: tendon friction in the capstan form is named as tendon friction at the
 right exotendon, its form chosen over the linearised one with the evidence, and the gap closes to the
-noise floor; the linear form is chosen where it is the truth; a Coulomb friction beside a stronger
-non-linear stiffness at another joint: both named."""
+noise floor; a Coulomb friction beside a stronger non-linear stiffness at another joint: both named.
+The first forms (linear tendon friction, plain Coulomb friction) must be named in their own form, not
+as their second one: test_identify.py's matrix cases require it (``named_exactly``)."""
 
 from __future__ import annotations
 
@@ -59,13 +60,6 @@ def test_capstan_friction_is_named_as_tendon_friction_at_its_exotendon_and_close
     assert max(d.final.heldout_rms.values()) <= floor, (d.final.heldout_rms, floor)   # at the noise floor
 
 
-def test_the_linear_form_is_chosen_where_it_is_the_truth(model):
-    d = _diagnose(model, [EffectInstance("tendon_friction", "TFP", {"mu": 0.3})])
-    assert [(e.name, e.location) for e in d.effects] == [("tendon_friction", "TFP")]
-    [selection] = d.forms
-    assert selection["chosen"] == "tendon_friction" and selection["distinguishable"]
-
-
 def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_too(model):
     hidden = [EffectInstance("coulomb_friction", "mcp", {"f_Nm": 1.5e-3}),
               EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3})]
@@ -74,12 +68,3 @@ def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_
     friction = next(e for e in d.effects if e.name == "coulomb_friction")
     assert friction.parameters["f_Nm"] == pytest.approx(1.5e-3, rel=0.1)
 
-
-def test_a_plain_coulomb_friction_is_kept_in_its_simplest_form_when_the_stribeck_form_fits_no_better(model):
-    """Dry friction at DIP: the Stribeck form (two more parameters) fits the held-out trials within the
-    noise of the plain one, so the plain form is kept and the selection says the data cannot tell them."""
-    d = _diagnose(model, [EffectInstance("coulomb_friction", "dip", {"f_Nm": 1.5e-3})])
-    assert [(e.name, e.location) for e in d.effects] == [("coulomb_friction", "dip")]
-    [selection] = [f for f in d.forms if f["family"] == "coulomb_friction"]
-    assert selection["chosen"] == "coulomb_friction" and not selection["distinguishable"]
-    assert {f["form"] for f in selection["forms"]} == {"coulomb_friction", "coulomb_friction_stribeck"}

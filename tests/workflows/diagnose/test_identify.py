@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from fingerexo_cli.model.effects import EffectInstance
+from fingerexo_cli.model.effects import LIBRARY, EffectInstance
 from fingerexo_cli.workflows.diagnose.identify import diagnose
 from tests.support.matrix import CASE_BY_NAME, CASES, CURVE_TOLERANCE, GAP_SHRINK, rig_model, run_matrix_case
 from fingerexo_cli.io.measured import write_measured
@@ -27,7 +27,10 @@ def model():
     return rig_model()
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+SCREENED = [c for c in CASES if LIBRARY[c.name].screened]    # second forms: test_forms.py and the benchmark's block (a)
+
+
+@pytest.mark.parametrize("case", SCREENED, ids=[c.name for c in SCREENED])
 def test_names_every_effect_fits_its_curve_and_closes_the_gap(model, case):
     hidden = case.instance("large")
     r = run_matrix_case(model, EXO, [hidden], noise_deg=0.2, duration_s=DURATION_S)
