@@ -106,6 +106,18 @@ def _pool_context():
     return multiprocessing.get_context("spawn")
 
 
+def kill_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is queued, kill the worker processes and wait for them (their jobs are lost)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+    for process in processes:
+        process.join(timeout=5)
+    pool.shutdown(wait=True)
+
+
 class JobPool:
     """The batch layer's process pool for jobs that are not trial cases (``fingerexo diagnose``'s
     refinement fits): the start method and ``--workers`` rule of the case runners, results in job order.
@@ -134,14 +146,7 @@ class JobPool:
     def kill(self) -> None:
         """Stop now (Ctrl-C, an error): cancel what is queued and kill the workers; their jobs are lost."""
         if self._pool is not None:
-            processes = list((getattr(self._pool, "_processes", None) or {}).values())
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            for process in processes:
-                if process.is_alive():
-                    process.kill()
-            for process in processes:
-                process.join(timeout=5)
-            self._pool.shutdown(wait=True)
+            kill_pool(self._pool)
             self._pool = None
 
     def __enter__(self) -> "JobPool":
@@ -186,14 +191,7 @@ class ProcessRunner:
 
     def kill(self) -> None:
         """Stop now: cancel what is queued and kill the worker processes (running cases are lost)."""
-        processes = list((getattr(self._pool, "_processes", None) or {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.kill()
-        for process in processes:
-            process.join(timeout=5)
-        self._pool.shutdown(wait=True)
+        kill_pool(self._pool)
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
