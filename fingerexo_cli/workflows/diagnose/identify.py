@@ -224,6 +224,10 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     pool = JobPool(workers, max_jobs=n_refine)
     finished = False
     try:
+        if _at_noise_floor(nominal, use_heldout, sigma):    # nothing above the noise to explain: no effect can gain
+            steps.append({"step": 1, "best": None, "significant": False,
+                          "reason": "the nominal model is at the sensor-noise floor: no effect can gain MIN_GAIN"})
+            max_effects = 0
         for step in range(max_effects):
             screened = [s for s in screen(ctx, effects)
                         if (s.name, s.location) not in {(c.name, c.location) for c in chosen}

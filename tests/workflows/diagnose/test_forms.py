@@ -24,9 +24,9 @@ def model():
     return rig_model()
 
 
-def _diagnose(model, hidden, noise_deg=0.2):
-    fit = [synthesize(model, EXO, DURATION_S, noise_deg=noise_deg, seed=s, effects=hidden) for s in (11, 12)]
-    held = [synthesize(model, EXO, DURATION_S, noise_deg=noise_deg, seed=13, effects=hidden)]
+def _diagnose(model, hidden, noise_deg=0.2, duration_s=DURATION_S):
+    fit = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=s, effects=hidden) for s in (11, 12)]
+    held = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=13, effects=hidden)]
     return diagnose(model, EXO, fit, held, workers=2)
 
 

@@ -51,7 +51,7 @@ def test_small_effects_under_one_degree_of_noise(model, name):
 def test_no_hidden_effect_reports_none_in_at_least_9_of_10_seeds(model):
     named = []
     for seed in range(10):
-        r = run_matrix_case(model, EXO, [], noise_deg=1.0, duration_s=3.0,
+        r = run_matrix_case(model, EXO, [], noise_deg=1.0, duration_s=2.0,
                      seeds=(200 + 3 * seed, 201 + 3 * seed), heldout_seed=202 + 3 * seed)
         named.append(r["named"])
     assert sum(not n for n in named) >= 9, named

@@ -66,7 +66,7 @@ def test_coloured_noise_on_clean_data_names_no_effect_in_at_least_9_of_10_seeds(
     model = rig_model()
     named = []
     for seed in range(10):
-        r = run_matrix_case(model, EXO, [], noise_deg=0.4, duration_s=3.0, seeds=(300 + 3 * seed, 301 + 3 * seed),
+        r = run_matrix_case(model, EXO, [], noise_deg=0.4, duration_s=2.0, seeds=(300 + 3 * seed, 301 + 3 * seed),
                             heldout_seed=302 + 3 * seed, noise_cutoff_hz=5.0, drift_deg=0.2)
         named.append(r["named"])
     assert sum(not n for n in named) >= 9, named

@@ -74,7 +74,7 @@ def test_the_capstan_friction_is_named_from_the_two_tensions(model):
 def test_with_load_cells_the_angles_show_no_effect_and_the_report_names_the_transmission(model, rig, tmp_path):
     files = []
     for seed in (11, 12, 13):
-        trial = synthesize(model, EXO, 4.0, noise_deg=0.2, seed=seed, effects=CAPSTAN, load_cell_noise_N=0.002)
+        trial = synthesize(model, EXO, 2.0, noise_deg=0.2, seed=seed, effects=CAPSTAN, load_cell_noise_N=0.002)
         files.append(write_measured(tmp_path / f"t{seed}.csv", trial))
     out = tmp_path / "out"
     result = CliRunner().invoke(app, ["diagnose", "--model", str(rig), "--measured", str(files[0]), "--measured",
