@@ -30,7 +30,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
@@ -161,7 +160,6 @@ def main() -> None:
             bar.advance(task)
         two = run_matrix_case(model, exo, list(TWO_EFFECTS), 0.2)
         bar.advance(task)
-        start = time.perf_counter()
         timing = run_matrix_case(model, exo, [cases[0].instance("large")], 0.2)
         bar.advance(task)
 
