@@ -5,15 +5,15 @@ and each solver's accuracy on the same QPs.
     python benchmarks/bench_cmc.py [--config TRIAL.yaml ...] [--solver NAME ...] [--repeats 3]
 
 Default configs: the finger's healthy trial and MyoSuite's full hand (configs/examples/myohand_index.yaml,
-where ../shared/ is beside the checkout). Default solvers: ``active_set`` (the certified active-set
-step, OSQP where it is not certified: the package default), ``osqp`` (OSQP every step) and every other
-solver qpsolvers finds installed (DAQP with ``pip install daqp``). The runs of all (config, solver)
+where ../shared/ is beside the checkout). Default solvers: ``daqp`` (DAQP called directly, warm-started:
+the package default), ``osqp`` (OSQP every step) and every other solver qpsolvers finds installed
+(Clarabel with ``pip install clarabel``). The runs of all (config, solver)
 pairs are interleaved, so that they see the same machine load; the best of the repeats is reported.
 On a shared machine compare the columns of one run, not runs of this script.
 
-Accuracy: every QP of the first config's trial is recorded and solved again by each solver; the table
-gives the largest difference in any QP variable (activation, reserve torque) from OSQP run to 1e-10
-with polishing.
+Accuracy: every QP of each config's trial is recorded and solved again by each solver; the table
+gives the largest difference in any QP variable (activation, reserve torque) from OSQP run to 1e-12
+with polishing (at 1e-10 OSQP itself is off by 1e-3 in one of the finger trial's QPs).
 
 Targets: <= 0.05 s wall per simulated second for the finger on a 2-core machine; the hand at <= 2x the
 finger's wall time per simulated second.
@@ -30,7 +30,7 @@ from fingerexo_cli.batch.plan import load_trial
 from fingerexo_cli.model.build import build_model
 from fingerexo_cli.sim.cmc import loop as loop_module
 from fingerexo_cli.sim.cmc.loop import run_cmc
-from fingerexo_cli.sim.cmc.qp import TrackingQP, installed_solvers, make_qp
+from fingerexo_cli.sim.cmc.qp import SOLVED, TrackingQP, installed_solvers, make_qp
 from fingerexo_cli.sim.reference import reference_from_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +57,7 @@ def _run(prepared) -> dict:
 
 def _recorded_qps(config: Path) -> tuple[list[tuple], dict]:
     """The QPs one trial solves (arguments of every solve), and the QP's shape."""
-    built, spec, reference = _prepare(config, "active_set")
+    built, spec, reference = _prepare(config, "daqp")
     calls, shape = [], {}
     real = loop_module.make_qp
 
@@ -80,15 +80,15 @@ def _recorded_qps(config: Path) -> tuple[list[tuple], dict]:
 
 
 def _accuracy(calls: list[tuple], shape: dict, solver: str) -> float:
-    """Largest |x - x_ref| over the recorded QPs, x_ref from OSQP at 1e-10 (polished), solved in sequence
+    """Largest |x - x_ref| over the recorded QPs, x_ref from OSQP at 1e-12 (polished), solved in sequence
     as the loop does (warm starts and active sets carried from step to step)."""
-    reference = TrackingQP(shape["n_x"], shape["n_t"], fast=shape["fast"], hard=shape["hard"], active_set=False)
-    reference._solver.update_settings(eps_abs=1e-10, eps_rel=1e-10, max_iter=200000)
+    reference = TrackingQP(shape["n_x"], shape["n_t"], fast=shape["fast"], hard=shape["hard"])
+    reference._solver.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=400000, polish_refine_iter=10)
     qp = make_qp(solver, shape["n_x"], shape["n_t"], fast=shape["fast"], hard=shape["hard"])
     worst = 0.0
     for args in calls:
         x_ref, x = reference.solve(*args), qp.solve(*args)
-        if x_ref.ok and x.ok:
+        if x_ref.status in SOLVED and x.ok:    # (a reference out of iterations is no reference)
             worst = max(worst, float(np.max(np.abs(x.x - x_ref.x))))
     return worst
 
@@ -108,8 +108,8 @@ def main() -> None:
         for pair in pairs:
             runs[pair].append(_run(prepared[pair]))
     best = {pair: min(rows, key=lambda r: r["wall"]) for pair, rows in runs.items()}
-    calls, shape = _recorded_qps(configs[0])
-    accuracy = {s: _accuracy(calls, shape, s) for s in solvers}
+    recorded = {c: _recorded_qps(c) for c in configs}
+    accuracy = {c: {s: _accuracy(*recorded[c], s) for s in solvers} for c in configs}
 
     print(f"CMC per model and QP solver, best of {args.repeats} (all runs interleaved)")
     labels = [f"{c.stem}/{s}" for c, s in pairs]
@@ -127,9 +127,10 @@ def main() -> None:
         row(f"  share in {part}", lambda r, p, k=k: r["timing"][k] / r["wall"], ".1%")
     row("  QP time per control step (ms)", lambda r, p: 1e3 * r["timing"][1] / r["steps"], ".3f")
     row("worst joint RMS tracking error (deg)", lambda r, p: max(r["rms"].values()), ".3f")
-    print(f"\nQP accuracy on the {len(calls)} QPs of {configs[0].stem}: largest |x - OSQP at 1e-10| (x: activations, reserve torques)")
+    print(f"\nQP accuracy: largest |x - OSQP at 1e-12| over each trial's QPs (x: activations, reserve torques)")
+    print(f"{'solver':20s}" + "".join(f"{c.stem + f' ({len(recorded[c][0])} QPs)':>28s}" for c in configs))
     for s in solvers:
-        print(f"  {s:20s}{accuracy[s]:.2e}")
+        print(f"{s:20s}" + "".join(f"{accuracy[c][s]:>28.2e}" for c in configs))
 
 
 if __name__ == "__main__":

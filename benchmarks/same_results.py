@@ -20,6 +20,11 @@ import pandas as pd
 TIMING = ("wall_s", "case_wall_s", "build_s")
 
 
+def _same(x, y) -> bool:
+    x, y = np.asarray(x), np.asarray(y)
+    return np.array_equal(x, y, equal_nan=x.dtype.kind in "fc" and y.dtype.kind in "fc")
+
+
 def differences(before: Path, after: Path, allow_new: bool = False) -> list[str]:
     a, b = pd.read_parquet(before / "metrics.parquet"), pd.read_parquet(after / "metrics.parquet")
     out = []
@@ -45,8 +50,7 @@ def differences(before: Path, after: Path, allow_new: bool = False) -> list[str]
                 out.append("series.h5 groups differ")
             for group in sorted(set(fa) & set(fb)):
                 for name in sorted(set(fa[group]) | set(fb[group])):
-                    if name not in fa[group] or name not in fb[group] or not np.array_equal(
-                            fa[group][name][()], fb[group][name][()], equal_nan=True):
+                    if name not in fa[group] or name not in fb[group] or not _same(fa[group][name][()], fb[group][name][()]):
                         out.append(f"series.h5 {group}/{name}")
     return out
 

@@ -34,7 +34,7 @@ CASES = [
      "shorter than one control interval"),
     ("unknown-exotendon", "run", "t.yaml", MODEL + "exotendons: [FOO]\n", "'exotendons': unknown actuator 'FOO'"),
     ("unknown-solver", "run", "t.yaml", MODEL + "cmc: {solver: nope}\n",
-     "'cmc.solver': 'nope' is not an installed QP solver; installed: active_set, osqp"),
+     "'cmc.solver': 'nope' is not an installed QP solver; installed: daqp, osqp"),
     ("untracked-aggregate", "run", "t.yaml", MODEL + "aggregate_joints: [exo_mid]\n",
      "'aggregate_joints': ['exo_mid'] are not tracked"),
     ("study-string-number", "sweep", "s.yaml", STUDY + 'sweep: {parameters: {k1: ["750"]}}\n', "k1"),

@@ -120,9 +120,9 @@ class CMCSettings(Strict):
     timestep_s: float | None = Field(None, description="simulation time step, s (default: the model's)", gt=0, le=0.01)
     initial_equilibrium: bool = Field(True, description="start from activations that hold the initial posture")
     solver: str = Field(
-        "active_set", description="QP solver: active_set (the certified active-set step, OSQP where it is not "
-                                  "certified), osqp (OSQP every step), or any solver qpsolvers finds installed "
-                                  "(daqp, proxqp, clarabel, ...; `fingerexo validate` lists them)")
+        "daqp", description="QP solver: daqp (DAQP called directly, warm-started; OSQP where it finds no "
+                            "optimum), osqp (OSQP every step), or any solver qpsolvers finds installed "
+                            "(proxqp, clarabel, ...; `fingerexo validate` lists them)")
     max_reserve_ratio: float = Field(
         0.1, description="reserve ratio (peak reserve / peak net actuator torque at the reserved joints) above "
                          "which a trial is 'reserve_limited', not 'ok': the reserves, not the actuators, tracked",

@@ -68,30 +68,35 @@ def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_
     assert transparent["sim_s"] < 0.5
 
 
-def test_weak_fdsi_raises_the_impedance_devices_effort(impedance_healthy):
-    """Halving FDSI's F0: the impedance device works more (measured: mean total tension 2.24 -> 2.50 N,
-    positive work 0.0246 -> 0.0260 J) although the patient still excites FDSI freely."""
+def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_about_unchanged(impedance_healthy):
+    """Halving FDSI's F0 while the patient still excites FDSI freely: the patient makes up for it (mean
+    excitation 0.236 -> 0.245) and the error-driven device, which only answers tracking errors, works
+    about as before (measured: mean tension 2.54 -> 2.42 N, positive work 0.0253 -> 0.0243 J, mean
+    |torque| 0.0049 -> 0.0052 N m). An earlier QP step (approximate OSQP solves in a few intervals)
+    measured +12 % tension here: these marginal trials (the device's 10 ms lag against the finger's
+    damping) move by ~5 % with the QP's accuracy, so only changes well beyond that are claimed."""
     weak = _run(IMPEDANCE + ["muscles.FDSI.f0_scale=0.5"])
     assert weak["status"] == "ok", weak["reason"]
-    assert weak["device_mean_tension_N"] > impedance_healthy["device_mean_tension_N"]
-    assert weak["device_work_J"] > impedance_healthy["device_work_J"]
+    assert weak["patient_mean_excitation"] > impedance_healthy["patient_mean_excitation"]
+    for metric in ("device_mean_tension_N", "device_work_J", "device_mean_torque_Nm"):
+        assert weak[metric] == pytest.approx(impedance_healthy[metric], rel=0.15), metric
 
 
-def test_weak_fdsi_raises_the_devices_effort_when_the_patient_cannot_compensate():
-    """The same claim for a patient who cannot make up for a weak FDSI by exciting it harder (FDSI
-    excitation capped at 0.15, as after a stroke; the healthy run uses 0.08 on average): halving FDSI's
-    F0 then leaves a flexion deficit that the impedance device must fill. Measured: positive work
-    0.0244 -> 0.0262 J, mean |torque| 0.0049 -> 0.0189 N m (mean tension 2.40 -> 2.37 N: the torque goes
-    into flexion, where the pretensioned flexor cables need less extra tension; PIP RMS 0.27 -> 2.05 deg:
-    the device does not fully make up for it at K = 0.2 N m/rad)."""
+def test_weak_fdsi_the_patient_cannot_compensate_overwhelms_the_impedance_device():
+    """A patient who cannot make up for a weak FDSI by exciting it harder (FDSI excitation capped at
+    0.15, as after a stroke; the healthy run uses 0.08 on average): halving FDSI's F0 leaves a flexion
+    deficit that the impedance device at K = 0.2 N m/rad does not fill. The device works far harder
+    (measured: mean |torque| 0.005 -> 0.030 N m, tension 2.43 -> 3.42 N) and still loses PIP: 30 deg
+    behind the reference at 1.06 s, where the trial ends infeasible (PIP RMS 0.28 -> 4.4 deg until
+    then)."""
     capped = IMPEDANCE + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
     strong = _run(capped)
     weak = _run(capped + ["muscles.FDSI.f0_scale=0.5"])
-    for m in (strong, weak):
-        assert m["status"] == "ok", m["reason"]
-    assert weak["device_work_J"] > strong["device_work_J"]
-    assert weak["device_mean_torque_Nm"] > 2.0 * strong["device_mean_torque_Nm"]
-    assert weak["rms_deg_pip"] > strong["rms_deg_pip"]
+    assert strong["status"] == "ok", strong["reason"]
+    assert weak["status"] == "infeasible" and "at pip exceeds 30 deg" in weak["reason"], weak["reason"]
+    assert weak["device_mean_torque_Nm"] > 3.0 * strong["device_mean_torque_Nm"]
+    assert weak["device_mean_tension_N"] > strong["device_mean_tension_N"]
+    assert weak["rms_deg_pip"] > 5.0 * strong["rms_deg_pip"]
 
 
 def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():

@@ -22,11 +22,13 @@ so that qacc is the mean acceleration over the interval. D (joint damping, actua
 and K (joint and tendon springs, gravity, muscle force-length and moment-arm changes; by finite
 differences) use the activations at the interval's start; Coriolis derivatives are left out
 (MuJoCo's ``implicitfast`` does the same). K's columns are taken for the dofs given as
-``stiffness_dofs`` (the CMC passes its tracked joints; default every dof): a joint the trial leaves free
-(the other fingers of a hand) moves the tracked joints' forces over one interval through its own
-displacement only to second order, and each column costs one evaluation of every tendon path (the
-hand's 39 wrapped tendons: ~20 us each, 23 columns; on MyoSuite's hand, tracking the index with the
-free joints' columns left out changes its RMS error by < 0.01 deg, benchmarks/bench_cmc.py).
+``stiffness_dofs`` (the CMC passes the tracked joints its reference moves; default every dof): a joint
+the trial leaves free (the other fingers of a hand) or holds (the wrist) moves over one interval by
+its tracking error only, so that its column changes the tracked joints' forces over the interval only
+to second order, and each column costs one evaluation of every tendon path (the hand's 39 wrapped
+tendons: ~27 us of a column's ~40 us, 23 columns). On MyoSuite's hand, tracking the index with the 3
+moved joints' columns instead of all 23 changes no joint's RMS error by more than 0.01 deg
+(benchmarks/bench_cmc.py); the finger's joints all move.
 
 Constraint forces (joint limits) are held at their value from the last simulation step
 (``qfrc_constraint``): a finger resting on a limit is held by it, not by its muscles.
@@ -37,6 +39,8 @@ with tau frozen at the interval's start: a_T = u + (a_0 - u) (1 - dt/tau)^N.
 """
 
 from __future__ import annotations
+
+import copy
 
 import mujoco
 import numpy as np
@@ -52,10 +56,22 @@ class Linearizer:
     """Reusable buffers for :meth:`linearize`; one per (model, data). ``horizon_s`` is T above
     (0: instantaneous accelerations)."""
 
-    def __init__(self, model: mujoco.MjModel, horizon_s: float = 0.0, stiffness_dofs: np.ndarray | None = None):
+    def __init__(self, model: mujoco.MjModel, horizon_s: float = 0.0, stiffness_dofs: np.ndarray | None = None,
+                 frequent_dofs: np.ndarray | None = None):
         self.model = model
         self.horizon_s = float(horizon_s)
         self._k_dofs = np.arange(model.nv) if stiffness_dofs is None else np.unique(np.asarray(stiffness_dofs, int))
+        # K's columns of ``frequent_dofs`` (those taken every interval) from the model without the
+        # tendons that cross none of them (:func:`without_tendons`); the others from the full model
+        self._on_reduced = np.zeros(model.nv, dtype=bool)
+        self._reduced = None
+        if frequent_dofs is not None and len(frequent_dofs):
+            crossing = tendons_crossing(model, frequent_dofs)
+            if not crossing.all():
+                self._reduced = without_tendons(model, ~crossing)
+                self._on_reduced[np.asarray(frequent_dofs, int)] = True
+                self._reduced_data = mujoco.MjData(self._reduced)
+                self._reduced_base = np.zeros(model.nv)
         self.mass = np.zeros((model.nv, model.nv))
         self.damping = np.zeros((model.nv, model.nv))
         self.dforce_dvel = np.zeros(model.nu)
@@ -82,7 +98,9 @@ class Linearizer:
         self._act_saved = np.zeros(model.na)
         self._ctrl_saved = np.zeros(model.nu)
 
-    def linearize(self, data: mujoco.MjData) -> None:
+    def linearize(self, data: mujoco.MjData, columns: np.ndarray | None = None) -> None:
+        """The map at ``data``'s state; ``columns``: the dofs whose K columns are taken this time (default
+        ``stiffness_dofs``; the others are 0)."""
         m = self.model
         self._act_saved[:] = data.act
         self._ctrl_saved[:] = data.ctrl
@@ -109,6 +127,8 @@ class Linearizer:
             # depends on its own velocity only, so one perturbed call gives them all.
             mujoco.mj_fwdActuation(m, data)
             self._force_unit_dv[:] = data.actuator_force
+            np.subtract(data.qfrc_passive, data.qfrc_bias, out=self._f_base)
+            self._f_base += data.qfrc_actuator      # K's base point: the forces at the current state
             self._vel_saved[:] = data.actuator_velocity
             data.actuator_velocity[:] += VELOCITY_STEP
             mujoco.mj_fwdActuation(m, data)
@@ -125,7 +145,7 @@ class Linearizer:
             mujoco.mj_fullM(m, data, self.mass)
             self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
             self.damping[np.diag_indices(m.nv)] -= m.dof_damping
-            self._stiffness(data)
+            self._stiffness(data, columns)
             lhs = self.mass - h * self.damping - h * h * self.stiffness
             self._frc[0] += h * (self.stiffness @ data.qvel)
             b = self._solve_rhs
@@ -142,8 +162,8 @@ class Linearizer:
             self.qacc0[:] = self._qacc0[0]
 
 
-    def _smooth_force(self, scratch: mujoco.MjData, out: np.ndarray) -> np.ndarray:
-        m = self.model
+    def _smooth_force(self, scratch: mujoco.MjData, out: np.ndarray, m: mujoco.MjModel | None = None) -> np.ndarray:
+        m = self.model if m is None else m
         if self._position_stage_light:
             mujoco.mj_kinematics(m, scratch)
             mujoco.mj_comPos(m, scratch)
@@ -157,27 +177,64 @@ class Linearizer:
         out += scratch.qfrc_actuator
         return out
 
-    def _stiffness(self, data: mujoco.MjData) -> None:
+    def _stiffness(self, data: mujoco.MjData, columns: np.ndarray | None) -> None:
         """K = d(qfrc_passive - qfrc_bias + qfrc_actuator)/dqpos at the current activations (forward
         differences; hinge and slide joints only, otherwise K = 0)."""
         if not self._simple_dofs:
             self.stiffness[:] = 0.0
             return
-        s = self._scratch
-        s.qpos[:] = data.qpos
-        s.qvel[:] = data.qvel
-        s.act[:] = data.act
-        s.ctrl[:] = data.ctrl
-        base = self._smooth_force(s, self._f_base)
+        columns = self._k_dofs if columns is None else columns
+        if len(columns) < len(self._k_dofs):
+            self.stiffness[:] = 0.0
+        on_reduced = self._on_reduced[columns]
+        if on_reduced.any():
+            r, s = self._reduced, self._reduced_data
+            s.qpos[:] = data.qpos
+            s.qvel[:] = data.qvel
+            s.act[:] = data.act
+            s.ctrl[:] = data.ctrl
+            self._columns(data, s, self._smooth_force(s, self._reduced_base, r), columns[on_reduced], r)
+        if not on_reduced.all():
+            s = self._scratch
+            s.qpos[:] = data.qpos
+            s.qvel[:] = data.qvel
+            s.act[:] = data.act
+            s.ctrl[:] = data.ctrl
+            # base: data's own forces, after mj_step1 (set in linearize)
+            self._columns(data, s, self._f_base, columns[~on_reduced], self.model)
+
+    def _columns(self, data: mujoco.MjData, s: mujoco.MjData, base: np.ndarray, columns: np.ndarray,
+                 m: mujoco.MjModel) -> None:
         f = self._f_pert
-        for dof in self._k_dofs:
+        for dof in columns:
             adr = self._dof_qposadr[dof]
             s.qpos[adr] += POSITION_STEP
-            self._smooth_force(s, f)
+            self._smooth_force(s, f, m)
             f -= base
             f /= POSITION_STEP
             self.stiffness[:, dof] = f
             s.qpos[adr] = data.qpos[adr]
+
+
+def tendons_crossing(model: mujoco.MjModel, dofs) -> np.ndarray:
+    """Per tendon: True where its path crosses one of ``dofs`` (the dof is in the structural sparsity of
+    its Jacobian, MuJoCo's ``ten_J_colind``: the dofs of the chains its path spans). A tendon that
+    crosses none has a length, and moment arms, independent of those dofs' positions."""
+    dofs = np.asarray(dofs, int)
+    return np.array([np.isin(model.ten_J_colind[model.ten_J_rowadr[i]:model.ten_J_rowadr[i] + model.ten_J_rownnz[i]],
+                             dofs).any() for i in range(model.ntendon)], dtype=bool)
+
+
+def without_tendons(model: mujoco.MjModel, dropped: np.ndarray) -> mujoco.MjModel:
+    """A copy of ``model`` whose ``dropped`` tendons have no path (``tendon_num`` 0: MuJoCo gives them
+    length 0 and a zero Jacobian row, and skips their wrapping). Every force of a dropped tendon, and of
+    an actuator pulling it, is then constant in the dofs it does not cross: differences along those
+    dofs are the full model's (to rounding), at the cost of the other tendons' paths only (MyoSuite's
+    hand tracking the index: 7 of 39 tendons, mj_tendon 5.6 us instead of 33). Ids and addresses are
+    the full model's."""
+    reduced = copy.copy(model)
+    reduced.tendon_num[np.asarray(dropped, bool)] = 0
+    return reduced
 
 
 class ActivationDynamics:

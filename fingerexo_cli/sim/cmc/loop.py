@@ -28,7 +28,7 @@ from fingerexo_cli.model.augment import PassiveEffects
 from fingerexo_cli.model.build import BuiltModel
 from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
 from fingerexo_cli.sim.cmc.hooks import ControllerInLoop, DeviceHook, NoDevice
-from fingerexo_cli.sim.cmc.qp import TrackingQP, make_qp
+from fingerexo_cli.sim.cmc.qp import DaqpQP, make_qp
 from fingerexo_cli.sim.reference import Reference
 
 
@@ -61,6 +61,11 @@ class Trajectory:
     @property
     def n(self) -> int:
         return len(self.time_s)
+
+
+# A joint the reference holds moves over an interval by its tracking error only; its column of the
+# stiffness K (dynamics.py) is taken where that error exceeds this (a start off the reference, a push).
+HELD_COLUMN_ERROR_DEG = 0.1
 
 
 def excitation_limits(built: BuiltModel, bounds: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
@@ -199,14 +204,16 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     interval = cmc.interval_s
     n_sub = max(1, int(round(interval / m.opt.timestep)))
     n_steps = max(1, int(round(duration_s / interval)))
-    lin = Linearizer(m, horizon_s=interval, stiffness_dofs=dofs)
-    dyn = ActivationDynamics(m, muscles, interval)
-    qp = make_qp(cmc.solver, len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"),
-                 hard=problem.primary_mask)
     traj = new_trajectory(m, problem, n_steps, interval)
     ref_qdd = reference.evaluate(traj.time_s + interval)[2][:, problem.ref_index]
     now_q, now_qd, _ = reference.evaluate(traj.time_s)
     ref_q, ref_qd = now_q[:, problem.ref_index], now_qd[:, problem.ref_index]
+    held = (np.ptp(ref_q, axis=0) == 0.0) if n_steps > 1 else np.zeros(len(dofs), dtype=bool)
+    held_error_rad = np.deg2rad(HELD_COLUMN_ERROR_DEG)
+    lin = Linearizer(m, horizon_s=interval, stiffness_dofs=dofs, frequent_dofs=dofs[~held])
+    dyn = ActivationDynamics(m, muscles, interval)
+    qp = make_qp(cmc.solver, len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"),
+                 hard=problem.primary_mask)
     bound_limits = problem.bound_limits
 
     set_initial_state(built, data, reference)
@@ -234,7 +241,8 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
             break
 
         t0 = clock()
-        lin.linearize(data)
+        # K's columns: the joints the reference moves, and a held one where it is off its reference
+        lin.linearize(data, dofs[~held | (np.abs(data.qpos[qadr] - ref_q[k]) > held_error_rad)])
         t_lin += clock() - t0
         qdd_des = ref_qdd[k] + cmc.kv * (ref_qd[k] - data.qvel[dofs]) + cmc.kp * (ref_q[k] - data.qpos[qadr])
         gain = lin.qacc_per_unit[gain_index].T * problem.var_scale
@@ -274,8 +282,9 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         k_done = k + 1
     traj.wall_s = clock() - start
     traj.extras["qp_suboptimal_steps"] = np.array(n_suboptimal)
-    # QPs (the initial equilibrium's included) solved by the certified active-set step / by OSQP
-    traj.extras["qp_active_set_steps"] = np.array(qp.stats["active_set"])
+    # QPs (the initial equilibrium's included) solved by DAQP / by OSQP (every step with cmc.solver osqp,
+    # the steps DAQP leaves otherwise)
+    traj.extras["qp_daqp_steps"] = np.array(qp.stats["daqp"])
     traj.extras["qp_osqp_steps"] = np.array(qp.stats["osqp"])
     hook.record(traj.extras)
     traj.extras["timing_s"] = np.array([t_mujoco, t_qp, t_lin, traj.wall_s - t_mujoco - t_qp - t_lin])
@@ -290,7 +299,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     return traj
 
 
-def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer, qp: TrackingQP,
+def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer, qp: DaqpQP,
                         dyn: ActivationDynamics, problem: Problem, reference: Reference,
                         pinned: tuple[np.ndarray, np.ndarray] | None) -> None:
     """Static optimisation at t = 0 with steady-state bounds: activations that hold the start posture

@@ -64,3 +64,59 @@ def test_activation_inversion_reaches_target_activation():
     for _ in range(10):
         mujoco.mj_step(model, data)
     np.testing.assert_allclose(data.act, target, atol=0.01)   # <= 2 % of the largest change
+
+
+TWO_FINGERS = """
+<mujoco>
+  <option timestep="0.001"/>
+  <worldbody>
+    <body name="palm">
+      <joint name="wrist" type="hinge" axis="0 1 0"/>
+      <geom type="box" size="0.02 0.01 0.005" mass="0.05"/>
+      <site name="w0" pos="-0.02 0 0.01"/>
+      <body name="a" pos="0.02 0.01 0">
+        <joint name="a" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.03 0 0" size="0.005" mass="0.01"/>
+        <site name="a0" pos="0.005 0 0.008"/><site name="a1" pos="0.025 0 0.008"/>
+      </body>
+      <body name="b" pos="0.02 -0.01 0">
+        <joint name="b" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.03 0 0" size="0.005" mass="0.01"/>
+        <site name="b0" pos="0.005 0 0.008"/><site name="b1" pos="0.025 0 0.008"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>
+    <spatial name="on_a"><site site="w0"/><site site="a0"/><site site="a1"/></spatial>
+    <spatial name="on_b"><site site="w0"/><site site="b0"/><site site="b1"/></spatial>
+    <spatial name="spring_b" stiffness="50" springlength="0.02"><site site="b0"/><site site="b1"/></spatial>
+  </tendon>
+  <actuator>
+    <muscle name="m_a" tendon="on_a" lengthrange="0.03 0.06"/>
+    <muscle name="m_b" tendon="on_b" lengthrange="0.03 0.06"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def test_stiffness_columns_without_the_tendons_that_cross_none_of_their_dofs_are_the_full_models():
+    """K's columns of finger a, from the model whose tendons on finger b only have no path, equal the
+    full model's (to finite-difference rounding); the tendons crossing the wrist and a are found."""
+    from fingerexo_cli.sim.cmc.dynamics import tendons_crossing
+
+    model = mujoco.MjModel.from_xml_string(TWO_FINGERS)
+    data, _ = _state(model, 3)
+    mujoco.mj_step1(model, data)
+    a = np.array([model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "a")]])
+    np.testing.assert_array_equal(tendons_crossing(model, a), [True, False, False])
+    # (structural: spring_b's sites are both on b, but its Jacobian's chain includes the wrist: kept)
+    np.testing.assert_array_equal(tendons_crossing(model, [0]), [True, True, True])
+    full = Linearizer(model, horizon_s=0.01, stiffness_dofs=a)
+    reduced = Linearizer(model, horizon_s=0.01, stiffness_dofs=a, frequent_dofs=a)
+    assert reduced._reduced is not None and list(reduced._reduced.tendon_num) == [3, 0, 0]
+    full.linearize(data)
+    reduced.linearize(data)
+    assert np.abs(full.stiffness[:, a]).max() > 1e-4
+    np.testing.assert_allclose(reduced.stiffness, full.stiffness, rtol=0, atol=1e-7 * np.abs(full.stiffness).max())
+    np.testing.assert_allclose(reduced.qacc_per_unit, full.qacc_per_unit, rtol=1e-6, atol=0)
+    assert list(model.tendon_num) == [3, 3, 2]          # the trial's own model is untouched

@@ -191,6 +191,6 @@ def test_the_recorded_activations_and_the_loops_own_accounting():
     assert np.all(traj.active_force[traj.activation == 0.0] == 0.0)
     timing = traj.extras["timing_s"]
     assert np.all(timing >= 0.0) and timing.sum() == pytest.approx(traj.wall_s, rel=1e-9)
-    solved = int(traj.extras["qp_active_set_steps"]) + int(traj.extras["qp_osqp_steps"])
+    solved = int(traj.extras["qp_daqp_steps"]) + int(traj.extras["qp_osqp_steps"])
     assert solved >= traj.n
     assert 0 <= int(traj.extras["qp_suboptimal_steps"]) <= traj.n

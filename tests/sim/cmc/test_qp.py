@@ -1,10 +1,10 @@
-"""The OSQP static optimisation against closed-form answers."""
+"""The static optimisation (DAQP, OSQP, qpsolvers) against closed-form answers and each other."""
 
 import numpy as np
 import pytest
 
 from fingerexo_cli.sim.cmc import qp as qp_module
-from fingerexo_cli.sim.cmc.qp import TrackingQP
+from fingerexo_cli.sim.cmc.qp import DaqpQP, TrackingQP
 
 
 def test_fast_target_is_the_least_norm_solution_when_bounds_are_inactive():
@@ -103,13 +103,13 @@ def _active_pattern(x, lo, hi):
 
 
 def _run_pair(steps, reference_settings=None, **kwargs):
-    """The same sequence through the active-set step and through OSQP alone (optionally with other
-    OSQP settings); returns the first solver and the (active-set, OSQP) result pairs."""
-    fast = TrackingQP(10, 6, **kwargs)
+    """The same sequence through the default DAQP path and through OSQP alone (optionally with other
+    OSQP settings); returns the DAQP solver and the (DAQP, OSQP) result pairs."""
+    fast = DaqpQP(10, 6, **kwargs)
     saved = qp_module.OSQP_SETTINGS
     qp_module.OSQP_SETTINGS = reference_settings or saved
     try:
-        osqp_only = TrackingQP(10, 6, active_set=False, **kwargs)
+        osqp_only = TrackingQP(10, 6, **kwargs)
     finally:
         qp_module.OSQP_SETTINGS = saved
     pairs = []
@@ -119,7 +119,7 @@ def _run_pair(steps, reference_settings=None, **kwargs):
         assert np.all(a.x >= args[2]) and np.all(a.x <= args[3])
         np.testing.assert_allclose(a.error, args[1] - args[0] @ a.x)
         pairs.append((a, b))
-    assert osqp_only.stats == {"active_set": 0, "osqp": len(steps)}
+    assert osqp_only.stats == {"daqp": 0, "osqp": len(steps)}
     return fast, pairs
 
 
@@ -130,7 +130,7 @@ TIGHT = dict(qp_module.OSQP_SETTINGS, eps_abs=1e-12, eps_rel=1e-12, max_iter=400
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_active_set_step_is_the_exact_optimum_on_well_scaled_qps(seed):
+def test_daqp_is_the_exact_optimum_on_well_scaled_qps(seed):
     steps = _structured_sequence(seed, "plain")
     fast, pairs = _run_pair(steps)
     patterns = set()
@@ -140,26 +140,25 @@ def test_active_set_step_is_the_exact_optimum_on_well_scaled_qps(seed):
         np.testing.assert_allclose(b.x, exact, rtol=0, atol=1e-5)
         patterns.add(_active_pattern(exact, args[2], args[3]))
     assert len(patterns) >= 4, "the sequence should change the active set"
-    assert fast.stats["active_set"] >= 0.7 * len(steps) and fast.stats["osqp"] >= 3
+    assert fast.stats == {"daqp": len(steps), "osqp": 0}
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_active_set_step_matches_tight_osqp_on_cmc_like_qps(seed):
+def test_daqp_matches_tight_osqp_on_cmc_like_qps(seed):
     steps = _structured_sequence(seed, "cmc")
     fast, pairs = _run_pair(steps, reference_settings=TIGHT)
     patterns = set()
     for args, (a, b) in zip(steps, pairs):
-        if a.status == "solved (active set)":
-            np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-7)
-            # (a change of 1e-9 in x moves this ill-conditioned cost by ~1e-7 of itself)
-            assert _objective(a.x, *args) <= _objective(b.x, *args) * (1 + 1e-6)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-7)
+        # (a change of 1e-9 in x moves this ill-conditioned cost by ~1e-7 of itself)
+        assert _objective(a.x, *args) <= _objective(b.x, *args) * (1 + 1e-6)
         patterns.add(_active_pattern(b.x, args[2], args[3]))
     assert len(patterns) >= 4
-    assert fast.stats["active_set"] >= 0.7 * len(steps) and fast.stats["osqp"] >= 3
+    assert fast.stats == {"daqp": len(steps), "osqp": 0}
 
 
 @pytest.mark.parametrize("kind", ["plain", "cmc"])
-def test_active_set_step_with_the_fast_target(kind):
+def test_daqp_with_the_fast_target(kind):
     """Equality ("fast") target on the finger rows, the exoskeleton rows soft."""
     steps = _structured_sequence(3, kind)
     hard = np.r_[np.ones(N_FIN, bool), np.zeros(N_FIN, bool)]
@@ -167,49 +166,87 @@ def test_active_set_step_with_the_fast_target(kind):
     for args, (a, b) in zip(steps, pairs):
         row = np.abs(args[0][:N_FIN]).max(axis=1)
         np.testing.assert_allclose((args[1][:N_FIN] - args[0][:N_FIN] @ a.x) / row, 0.0, atol=1e-6)   # held rows
-        if a.status == "solved (active set)":
-            np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-7)
-            if kind == "plain":   # (at the CMC's scales rounding in the held rows moves the soft cost more)
-                soft = (*args[:4], np.where(hard, 0.0, args[4]), args[5])     # the held rows are constraints
-                assert _objective(a.x, *soft) <= _objective(b.x, *soft) * (1 + 1e-9)
-    assert fast.stats["active_set"] >= 0.7 * len(steps) and fast.stats["osqp"] >= 3
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-7)
+        if kind == "plain":   # (at the CMC's scales rounding in the held rows moves the soft cost more)
+            soft = (*args[:4], np.where(hard, 0.0, args[4]), args[5])     # the held rows are constraints
+            assert _objective(a.x, *soft) <= _objective(b.x, *soft) * (1 + 1e-9)
+    assert fast.stats == {"daqp": len(steps), "osqp": 0}
 
 
-def test_a_wrong_active_set_is_not_certified():
-    """The previous step's active set is only a guess: where it is wrong (every activation held at
-    its lower bound although some optimal ones are inside; every one free although some bounds bind)
-    the step goes to OSQP and the answer is OSQP's; OSQP's own active set is then certified."""
-    args = _structured_sequence(0, "plain")[87]
-    lo = args[2]
-    reference = TrackingQP(10, 6, active_set=False).solve(*args)
+def test_a_wrong_warm_start_still_gives_the_optimum():
+    """The previous interval's multipliers are only a guess of the active set: those of a QP with
+    another active set (or of no QP) lead to the same exact optimum."""
+    steps = _structured_sequence(0, "plain")
+    args = steps[87]
     exact = _bvls(*args)
-    assert (exact[:N_MUS] > lo[:N_MUS] + 1e-6).sum() >= 2 and (exact <= lo + 1e-9).sum() >= 2
-    for wrong_lo in (np.r_[np.ones(N_MUS, bool), np.zeros(N_RES, bool)], np.zeros(10, bool)):
-        qp = TrackingQP(10, 6)
-        qp._at_lo, qp._at_hi = wrong_lo, np.zeros(10, bool)
-        result = qp.solve(*args)
-        assert qp.stats == {"active_set": 0, "osqp": 1}
-        np.testing.assert_allclose(result.x, reference.x, rtol=0, atol=1e-12)
+    assert (exact[:N_MUS] > args[2][:N_MUS] + 1e-6).sum() >= 2 and (exact <= args[2] + 1e-9).sum() >= 2
+    for guess in (steps[0], steps[40], None):
+        qp = DaqpQP(10, 6)
+        if guess is not None:
+            qp.solve(*guess)
+        np.testing.assert_allclose(qp.solve(*args).x, exact, rtol=0, atol=1e-9)
+        assert qp.stats["osqp"] == 0
+
+
+class _IterationLimited:
+    """The real DAQP whose workspaces stop after one iteration, without an optimum (exit flag -4)."""
+
+    def __init__(self, daqp):
+        self._daqp, self.flags = daqp, []
+
+    def Model(self):
+        outer = self
+
+        class Limited:
+            def __init__(self):
+                self._model = outer._daqp.Model()
+
+            def setup(self, *args):
+                self._model.setup(*args)
+
+            @property
+            def settings(self):
+                return self._model.settings
+
+            @settings.setter
+            def settings(self, value):
+                self._model.settings = dict(value, iter_limit=1)
+
+            def solve(self):
+                result = self._model.solve()
+                outer.flags.append(result[2])
+                return result
+        return Limited()
+
+
+def test_a_step_daqp_does_not_solve_goes_to_osqp():
+    args = _structured_sequence(0, "plain")[87]
+    qp = DaqpQP(10, 6)
+    qp._daqp = limited = _IterationLimited(qp._daqp)
     result = qp.solve(*args)
-    assert qp.stats == {"active_set": 1, "osqp": 1}
-    np.testing.assert_allclose(result.x, exact, rtol=0, atol=1e-9)
+    assert limited.flags == [-4] and qp.stats == {"daqp": 0, "osqp": 1}
+    assert result.ok and result.status == "solved"
+    np.testing.assert_allclose(result.x, _bvls(*args), rtol=0, atol=1e-5)
 
 
-def test_fixed_variables_and_too_few_free_variables():
-    """A variable with lo == hi (a device's exotendon) is held without a multiplier check; a fast
-    target with fewer free variables than held rows is left to OSQP."""
+def test_fixed_variables_are_held():
+    """A variable with lo == hi (a device's exotendon) is held exactly; the rest is the optimum."""
     gain, rhs, lo, hi, weights, cost = _structured_sequence(1, "plain")[5]
     lo, hi = lo.copy(), hi.copy()
     lo[4] = hi[4] = 0.2
-    qp = TrackingQP(10, 6)
+    qp = DaqpQP(10, 6)
     for _ in range(2):
         result = qp.solve(gain, rhs, lo, hi, weights, cost)
-    assert qp.stats == {"active_set": 1, "osqp": 1} and result.x[4] == 0.2
+    assert qp.stats == {"daqp": 2, "osqp": 0} and result.x[4] == 0.2
     np.testing.assert_allclose(result.x, _bvls(gain, rhs, lo, hi, weights, cost), rtol=0, atol=1e-9)
-    qp = TrackingQP(10, 6, fast=True, hard=np.r_[np.ones(N_FIN, bool), np.zeros(N_FIN, bool)])
-    qp._at_lo, qp._at_hi = np.r_[np.ones(8, bool), np.zeros(2, bool)], np.zeros(10, bool)
-    qp.solve(gain, rhs, lo, hi, weights, cost)
-    assert qp.stats == {"active_set": 0, "osqp": 1}
+
+
+def test_a_row_of_weight_zero_constrains_nothing():
+    gain, rhs, lo, hi, weights, cost = _structured_sequence(2, "plain")[10]
+    weights = weights.copy()
+    weights[4] = 0.0
+    result = DaqpQP(10, 6).solve(gain, rhs, lo, hi, weights, cost)
+    np.testing.assert_allclose(result.x, _bvls(gain, rhs, lo, hi, weights, cost), rtol=0, atol=1e-9)
 
 
 class _InterruptedOnce:
@@ -231,7 +268,7 @@ class _InterruptedOnce:
 
 
 def _interrupted_qp():
-    qp = TrackingQP(3, 1, fast=True, active_set=False)
+    qp = TrackingQP(3, 1, fast=True)
     qp._solver = _InterruptedOnce(qp._solver)
     return qp, (np.array([[1.0, 1.0, 1.0]]), np.array([0.9]), np.zeros(3), np.ones(3), np.ones(1), np.ones(3))
 
@@ -263,24 +300,24 @@ def test_a_ctrl_c_that_osqp_caught_goes_to_the_process_handler_and_the_qp_is_sol
 
 
 def test_cmc_solver_runs_any_installed_qpsolvers_solver_to_the_same_trial():
-    """cmc.solver names a qpsolvers solver (DAQP here): the finger's trial tracks as with the default path,
-    to within the QP tolerances (the benchmark's table: DAQP's activations within ~1e-3 of OSQP at 1e-10)."""
-    pytest.importorskip("daqp")
+    """cmc.solver names a qpsolvers solver (Clarabel, an interior-point solver, here): the finger's trial
+    tracks as with the default path, to within the QP tolerances."""
+    pytest.importorskip("clarabel", reason="the test extra installs Clarabel (pip install 'fingerexo[test]')")
     from fingerexo_cli.batch.plan import load_trial
     from fingerexo_cli.sim.trial import run_trial
     from tests.conftest import CONFIGS
 
     runs = {solver: run_trial(load_trial(CONFIGS / "healthy.yaml", ["trajectory.duration_s=1", f"cmc.solver={solver}"]),
-                              want_series=False).metrics for solver in ("active_set", "daqp")}
-    assert runs["daqp"]["status"] == "ok", runs["daqp"]["reason"]
+                              want_series=False).metrics for solver in ("daqp", "clarabel")}
+    assert runs["clarabel"]["status"] == "ok", runs["clarabel"]["reason"]
     for joint in ("mcp", "pip", "dip"):
-        assert runs["daqp"][f"rms_deg_{joint}"] == pytest.approx(runs["active_set"][f"rms_deg_{joint}"], abs=0.05)
-    assert runs["daqp"]["mean_muscle_force_N"] == pytest.approx(runs["active_set"]["mean_muscle_force_N"], rel=0.01)
+        assert runs["clarabel"][f"rms_deg_{joint}"] == pytest.approx(runs["daqp"][f"rms_deg_{joint}"], abs=0.05)
+    assert runs["clarabel"]["mean_muscle_force_N"] == pytest.approx(runs["daqp"]["mean_muscle_force_N"], rel=0.01)
 
 
 def test_the_qpsolvers_path_solves_eq3_in_its_scaled_variables():
     """QpsolversQP against the closed form of the slow target (as the OSQP test above)."""
-    pytest.importorskip("daqp")
+    pytest.importorskip("clarabel", reason="the test extra installs Clarabel (pip install 'fingerexo[test]')")
     from fingerexo_cli.sim.cmc.qp import make_qp
 
     rng = np.random.default_rng(4)
@@ -288,7 +325,7 @@ def test_the_qpsolvers_path_solves_eq3_in_its_scaled_variables():
     gain = rng.normal(size=(n_t, n_x)) * np.array([1e5, 1e3])[:, None]
     rhs = rng.normal(size=n_t)
     weights, cost = np.array([3.0, 0.5]), np.linspace(1.0, 2.0, n_x)
-    result = make_qp("daqp", n_x, n_t).solve(gain, rhs, -np.ones(n_x) * 10, np.ones(n_x) * 10, weights, cost)
+    result = make_qp("clarabel", n_x, n_t).solve(gain, rhs, -np.ones(n_x) * 10, np.ones(n_x) * 10, weights, cost)
     expected = np.linalg.solve(np.diag(cost) + gain.T @ np.diag(weights) @ gain, gain.T @ (weights * rhs))
     assert result.ok
     np.testing.assert_allclose(result.x, expected, rtol=1e-5, atol=1e-9)
