@@ -58,9 +58,9 @@ def impedance_healthy():
 def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_healthy):
     m = impedance_healthy
     assert m["status"] == "ok", m["reason"]
-    for joint in ("mcp", "pip", "dip"):          # measured: 1.0, 1.3, 1.1 deg
+    for joint in ("mcp", "pip", "dip"):          # measured: 1.37, 0.28, 0.41 deg
         assert m[f"rms_deg_{joint}"] <= 3.5, joint
-    assert m["device_mean_tension_N"] > 1.5 + 0.5   # more than the 3 x 0.5 N floor: the device works (2.24 N)
+    assert m["device_mean_tension_N"] > 1.5 + 0.5   # more than the 3 x 0.5 N floor: the device works (2.54 N)
     # The same device with zero stiffness leaves the finger to its muscles: it cannot hold the extended
     # posture and leaves the 10 deg guard within a fraction of a second.
     transparent = _run(DEVICE + ["device.controller=impedance", "device.gains.stiffness_Nm_per_rad=0"])
@@ -105,12 +105,12 @@ def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the
     for m in (low, high):
         assert m["status"] == "ok", m["reason"]
     # assistance: adapted stiffness, commanded torque and tension all lower at 85 %
-    # (measured: stiffness 0.38 -> 0.26 N m/rad, |torque| 0.104 -> 0.017 N m, tension 9.0 -> 2.3 N)
+    # (measured: stiffness 0.38 -> 0.20 N m/rad, |torque| 0.095 -> 0.0066 N m, tension 8.3 -> 2.5 N)
     assert high["device_mean_stiffness_Nm_per_rad"] < low["device_mean_stiffness_Nm_per_rad"]
     assert high["device_mean_torque_Nm"] < 0.7 * low["device_mean_torque_Nm"]
     assert high["device_mean_tension_N"] < 0.6 * low["device_mean_tension_N"]
-    # the patient's effort rises accordingly (measured mean excitation 0.11 -> 0.21)
+    # the patient's effort rises accordingly (measured mean excitation 0.108 -> 0.206)
     assert high["patient_mean_excitation"] > 1.5 * low["patient_mean_excitation"]
     # and the better-recovered patient tracks better at MCP, the joint the device drives hardest
-    # (measured RMS 7.5 -> 1.0 deg; PIP 3.2 -> 2.0 and DIP 6.9 -> 1.7 deg)
+    # (measured RMS 7.0 -> 1.1 deg; PIP 2.9 -> 0.36 and DIP 6.4 -> 0.45 deg)
     assert high["rms_deg_mcp"] < low["rms_deg_mcp"]

@@ -180,28 +180,31 @@ class DaqpQP:
         e_coef = np.zeros(self.n_t)
         e_coef[soft] = 1.0 / (np.sqrt(2.0 * weights[soft]) * scale[soft])
         self._a[:, n_x:] = np.diag(e_coef)
+        pinned = x_hi <= x_lo                # held at x_lo (a device's exotendon; or bounds crossed by rounding)
         np.multiply(root_c, x_lo, out=self._lower[:n_x])
-        np.multiply(root_c, x_hi, out=self._upper[:n_x])
+        np.multiply(root_c, np.where(pinned, x_lo, x_hi), out=self._upper[:n_x])
         row = rhs / scale
         self._lower[n_x:] = np.where(used, row, -1e30)
         self._upper[n_x:] = np.where(used, row, 1e30)
         # equalities: the rows, and a pinned variable (lo == hi: a device's exotendon)
-        sense = np.concatenate([np.where(x_hi <= x_lo, 5, 0), np.where(used, 5, 0)]).astype(np.int32)
+        sense = np.concatenate([np.where(pinned, 5, 0), np.where(used, 5, 0)]).astype(np.int32)
+        flag = 1
         if self._workspace is None or not np.array_equal(sense, self._sense):
             self._sense = sense
             self._workspace = self._daqp.Model()
-            self._workspace.setup(self._h, self._f, self._a, self._upper, self._lower, self._sense.copy())
+            flag = self._workspace.setup(self._h, self._f, self._a, self._upper, self._lower, self._sense.copy())[0]
             settings = self._workspace.settings
             settings["primal_tol"] = DAQP_PRIMAL_TOL
             self._workspace.settings = settings
         else:
             self._workspace.update(A=self._a, bupper=self._upper, blower=self._lower)
-        z, _, flag, _ = self._workspace.solve()
+        if flag == 1:             # (a setup that fails, -1 for bounds it finds infeasible, leaves no model to solve)
+            z, _, flag, _ = self._workspace.solve()
         if flag != 1 or not np.all(np.isfinite(z)):
             self._workspace = None
-            return self._with_osqp(gain, rhs, x_lo, x_hi, weights, cost)
+            return self._with_osqp(gain, rhs, x_lo, np.where(pinned, x_lo, x_hi), weights, cost)
         self.stats["daqp"] += 1
-        x = np.clip(np.asarray(z)[:n_x] / root_c, x_lo, x_hi)
+        x = np.clip(np.asarray(z)[:n_x] / root_c, x_lo, np.where(pinned, x_lo, x_hi))
         return QPResult(x=x, error=rhs - gain @ x, status="solved (daqp)", ok=True)
 
     def _with_osqp(self, *args) -> QPResult:

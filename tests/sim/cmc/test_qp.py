@@ -202,7 +202,7 @@ class _IterationLimited:
                 self._model = outer._daqp.Model()
 
             def setup(self, *args):
-                self._model.setup(*args)
+                return self._model.setup(*args)
 
             @property
             def settings(self):
@@ -329,3 +329,23 @@ def test_the_qpsolvers_path_solves_eq3_in_its_scaled_variables():
     expected = np.linalg.solve(np.diag(cost) + gain.T @ np.diag(weights) @ gain, gain.T @ (weights * rhs))
     assert result.ok
     np.testing.assert_allclose(result.x, expected, rtol=1e-5, atol=1e-9)
+
+
+def test_bounds_crossed_by_rounding_pin_the_variable_at_its_lower_bound():
+    """x_hi a hair below x_lo (a device's pinned activation after rounding) is lo == hi at x_lo, not an
+    infeasible QP (DAQP's setup refuses crossed bounds)."""
+    gain, rhs, lo, hi, weights, cost = _structured_sequence(1, "plain")[5]
+    lo, hi = lo.copy(), hi.copy()
+    lo[4], hi[4] = 0.2, 0.2 - 1e-12
+    result = DaqpQP(10, 6).solve(gain, rhs, lo, hi, weights, cost)
+    assert result.ok and result.x[4] == 0.2
+    hi[4] = 0.2
+    np.testing.assert_allclose(result.x, _bvls(gain, rhs, lo, hi, weights, cost), rtol=0, atol=1e-9)
+
+
+def test_a_qp_with_non_finite_gains_is_not_solved():
+    gain, rhs, lo, hi, weights, cost = _structured_sequence(1, "plain")[5]
+    gain = gain.copy()
+    gain[0, 0] = np.nan
+    result = DaqpQP(10, 6).solve(gain, rhs, lo, hi, weights, cost)
+    assert not result.ok and np.isnan(result.x).all()
