@@ -11,7 +11,8 @@ Extended blocks (``--blocks a b c d``; ``--blocks base`` is the matrix above), e
 issue's matrix asks (the effect's family and location named, or ``partial`` where that is the truth):
 
 * (a) forms: each effect that has a second functional form in the library, hidden in that form
-  (tendon friction in the capstan form, Coulomb friction with a Stribeck peak), 0.2 and 1 deg;
+  (tendon friction in the capstan form, Coulomb friction with a Stribeck peak, passive stiffness as a
+  cubic spring), 0.2 and 1 deg;
 * (b) pairs: two effects at two different locations, every pair of the library's screened effects
   (``--pairs N``: the first N pairs), 0.2 deg;
 * (c) coloured noise: every effect (large) under 0.4 deg of noise low-passed at 5 Hz plus 0.2 deg of
@@ -43,7 +44,8 @@ TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent"
                EffectInstance("cable_slack", "TE", {"slack_N": 0.5}))
 
 
-SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "dip"}
+SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "dip",
+                "nonlinear_passive_stiffness_cubic": "pip"}
 COLOURED = dict(noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2)
 DELAY_S = 0.05
 
@@ -52,13 +54,17 @@ def _right(r: dict, expect: str = "named") -> bool:
     return r["verdict"] == "partial" if expect == "partial" else bool(r["family_right"])
 
 
-def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task) -> dict[str, list[dict]]:
-    """Blocks (a)-(d) of the module docstring: rows with 'block', 'case', 'right'."""
+def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
+                    effects: list[str] | None = None) -> dict[str, list[dict]]:
+    """Blocks (a)-(d) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
+    these effects in blocks (a) and (c))."""
     by_name = {c.name: c for c in CASES}
     out: dict[str, list[dict]] = {}
     if "a" in blocks:
         out["a"] = []
         for name, location in SECOND_FORMS.items():
+            if effects and name not in effects:
+                continue
             for noise in NOISE_LEVELS_DEG:
                 r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise)
                 out["a"].append(r | {"case": f"{name}@{location}, {noise:g} deg", "right": _right(r)})
@@ -73,7 +79,7 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
             bar.advance(task)
     if "c" in blocks:
         out["c"] = []
-        for case in CASES:
+        for case in (c for c in CASES if not effects or c.name in effects):
             r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED)
             out["c"].append(r | {"case": f"{case.name}@{case.location}", "right": _right(r)})
             bar.advance(task)
@@ -126,7 +132,7 @@ def main() -> None:
         console, model = Console(), rig_model()
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
-            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task)
+            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects)
         block_tables(console, blocks)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         path = args.out.with_name(args.out.stem + "_blocks.json")

@@ -108,8 +108,6 @@ class PassiveEffects:
             return
         plan: Plan = make_plan(copy.copy(model), exotendons, effects)   # only the per-step parts are used
         self.model = model
-        self.nl = [np.array(x) for x in (plan.nl_dof, plan.nl_qadr, plan.nl_lo, plan.nl_hi, plan.nl_k_ext,
-                                         plan.nl_k_flex, plan.nl_width)]
         self.pd = [np.array(x) for x in (plan.pd_dof, plan.pd_coef, plan.pd_exp)]
         self.exo_act = np.array([named(model).actuator(e) for e in exotendons], dtype=int)
         self.exo_tendon = model.actuator_trnid[self.exo_act, 0]
@@ -119,11 +117,9 @@ class PassiveEffects:
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if m is not self.model and m.nv != self.model.nv:
             return
-        dof, qadr, lo, hi, ke, kf, w = self.nl
-        if dof.size:
-            q = d.qpos[qadr.astype(int)]
-            d.qfrc_passive[dof.astype(int)] += ke * np.exp(-(q - lo) / w) - kf * np.exp((q - hi) / w)
         plan = self.plan
+        if plan.has_passive_moments:
+            plan.add_passive_moments(d.qpos, d.qfrc_passive)
         if plan.st_dof:
             m.dof_frictionloss[plan.st_dof] = plan.stribeck_frictionloss(d.qvel[plan.st_dof])
         pdof, c, n = self.pd

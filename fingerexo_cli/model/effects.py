@@ -59,6 +59,10 @@ class Plan:
     pd_base: list[float] = field(default_factory=list)
     pd_coef: list[float] = field(default_factory=list)
     pd_exp: list[float] = field(default_factory=list)
+    cu_dof: list[int] = field(default_factory=list)          # cubic passive stiffness terms
+    cu_qadr: list[int] = field(default_factory=list)
+    cu_rest: list[float] = field(default_factory=list)
+    cu_k3: list[float] = field(default_factory=list)
     st_dof: list[int] = field(default_factory=list)          # Stribeck friction: dof_frictionloss set per step
     st_base: list[float] = field(default_factory=list)
     st_coulomb: list[float] = field(default_factory=list)
@@ -68,6 +72,7 @@ class Plan:
     tendon_wrap: np.ndarray = None                           # per exotendon: capstan mu * wrap angle (rad)
     slack_N: np.ndarray = None                               # per exotendon: tension taken up by slack
     sensor_offset_rad: dict[str, float] = field(default_factory=dict)
+    _moments: list | None = field(default=None, repr=False)
 
     def __post_init__(self):
         n = len(self.exotendons)
@@ -82,8 +87,26 @@ class Plan:
 
     @property
     def per_step(self) -> bool:
-        return bool(self.nl_dof or self.pd_dof or self.st_dof or np.any(self.tendon_mu)
+        return bool(self.nl_dof or self.cu_dof or self.pd_dof or self.st_dof or np.any(self.tendon_mu)
                     or np.any(self.tendon_wrap))
+
+    @property
+    def has_passive_moments(self) -> bool:
+        return bool(self.nl_dof or self.cu_dof)
+
+    def add_passive_moments(self, qpos: np.ndarray, qfrc: np.ndarray) -> None:
+        """Add the nonlinear passive joint moments (double-exponential and cubic forms) at ``qpos`` to the
+        generalised force ``qfrc`` (in place)."""
+        if self._moments is None:       # (the effects are installed before the first step)
+            self._moments = ([np.asarray(x, int) for x in (self.nl_dof, self.nl_qadr, self.cu_dof, self.cu_qadr)]
+                             + [np.asarray(x, float) for x in (self.nl_lo, self.nl_hi, self.nl_k_ext, self.nl_k_flex,
+                                                               self.nl_width, self.cu_rest, self.cu_k3)])
+        nl_dof, nl_qadr, cu_dof, cu_qadr, lo, hi, k_ext, k_flex, width, rest, k3 = self._moments
+        if nl_dof.size:
+            q = qpos[nl_qadr]
+            qfrc[nl_dof] += k_ext * np.exp(-(q - lo) / width) - k_flex * np.exp((q - hi) / width)
+        if cu_dof.size:
+            qfrc[cu_dof] -= k3 * (qpos[cu_qadr] - rest) ** 3
 
     def stribeck_frictionloss(self, speed: np.ndarray) -> np.ndarray:
         """The friction level of the Stribeck dofs at joint speeds ``speed``: f_c + (f_s - f_c) e^-(v/v_s)^2
@@ -232,6 +255,44 @@ class NonlinearPassiveStiffness(Effect):
     def curve(self, p, grid, model, location):
         lo, hi = model.jnt_range[named(model).joint(location)]
         return p["k_ext_Nm"] * np.exp(-(grid - lo) / p["width_rad"]) - p["k_flex_Nm"] * np.exp((grid - hi) / p["width_rad"])
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"q_{location}"])
+
+
+class NonlinearPassiveStiffnessCubic(Effect):
+    """Passive joint moment of another shape: a cubic (hardening) spring about the joint's own resting
+    angle q_s (its MJCF ``springref``), on top of the model's linear stiffness,
+
+        tau(q) = -k3 (q - q_s)^3,
+
+    odd and stiffening over the whole range, where the double-exponential form of
+    ``nonlinear_passive_stiffness`` is flat in mid-range and rises only near the range ends. A form of
+    that effect (model selection between the two at the location named)."""
+    name = "nonlinear_passive_stiffness_cubic"
+    family = "nonlinear_passive_stiffness"
+    kind = "joint"
+    description = "cubic (hardening) passive joint moment about the resting angle"
+    params = (Param("k3_Nm_per_rad3", "N m/rad^3", 0.0, 0.2, 0.005),)
+    mjcf = False
+    screened = False
+
+    def install(self, plan, location, p):
+        m = plan.model
+        plan.cu_dof.append(_dof(m, location))
+        plan.cu_qadr.append(_qadr(m, location))
+        plan.cu_rest.append(float(m.qpos_spring[_qadr(m, location)]))
+        plan.cu_k3.append(p["k3_Nm_per_rad3"])
+
+    def regressors(self, ctx, location, shape):
+        m = ctx.model
+        q = ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)]
+        out = np.zeros((1, len(q), m.nv))
+        out[0, :, _dof(m, location)] = -q**3
+        return out
+
+    def curve(self, p, grid, model, location):
+        return -p["k3_Nm_per_rad3"] * (grid - model.qpos_spring[_qadr(model, location)]) ** 3
 
     def curve_axis(self, visited, location):
         return _span(visited[f"q_{location}"])
@@ -548,7 +609,8 @@ class PassiveMuscleScale(ConstantEffect):
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
-    NonlinearPassiveStiffness(), JointDamping(), CoulombFriction(), CoulombFrictionStribeck(),
+    NonlinearPassiveStiffness(), NonlinearPassiveStiffnessCubic(), JointDamping(), CoulombFriction(),
+    CoulombFrictionStribeck(),
     TendonFriction(), TendonFrictionCapstan(),
     ActuatorInertia(), InterfaceCompliance(), JointOffset(), SegmentMass(), SensorOffset(), CableSlack(),
     PassiveMuscleScale())}

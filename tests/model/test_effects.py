@@ -171,6 +171,19 @@ def test_passive_callback_applies_listed_effects_inside_mujocos_step(model, tmp_
     mujoco.mj_forward(m, d)
     assert inside - without == pytest.approx(0.05, rel=1e-6)       # at q = q_lo the moment is k_ext
     assert d.qfrc_passive[dof] == pytest.approx(without)
+    # the cubic form: -k3 (q - q_s)^3 about the joint's resting angle, through the same callback
+    cubic = EffectInstance("nonlinear_passive_stiffness_cubic", "pip", {"k3_Nm_per_rad3": 0.02})
+    xml, _ = write_augmented(MODELS / "finger_exo.xml", model, EXO, [cubic], tmp_path / "cubic")
+    m = load_model(xml)
+    d = mujoco.MjData(m)
+    qadr = m.jnt_qposadr[m.joint("pip").id]
+    d.qpos[qadr] = m.qpos_spring[qadr] + 0.8
+    mujoco.mj_forward(m, d)
+    without = d.qfrc_passive[dof]
+    with PassiveEffects(m):
+        mujoco.mj_forward(m, d)
+        inside = d.qfrc_passive[dof]
+    assert inside - without == pytest.approx(-0.02 * 0.8**3, rel=1e-6)
 
 
 def test_command_line_effects_are_checked(model):

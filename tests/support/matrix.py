@@ -57,6 +57,7 @@ class MatrixCase:
 CASES = (
     MatrixCase("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.005, "k_flex_Nm": 0.005, "width_rad": 0.3},
                {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3}),
+    MatrixCase("nonlinear_passive_stiffness_cubic", "pip", {"k3_Nm_per_rad3": 0.0025}, {"k3_Nm_per_rad3": 0.007}),
     MatrixCase("joint_damping", "mcp", {"c_Nms": 1e-3, "exponent": 1.0}, {"c_Nms": 3e-3, "exponent": 1.0}),
     MatrixCase("coulomb_friction", "dip", {"f_Nm": 6e-4}, {"f_Nm": 1.5e-3}),
     MatrixCase("coulomb_friction_stribeck", "dip", {"f_Nm": 6e-4, "ratio": 2.5, "v_s_rad_s": 0.3},

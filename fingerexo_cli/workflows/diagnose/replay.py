@@ -110,12 +110,9 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     data.ctrl[exo_ids] = 0.0
     mujoco.mj_forward(m, data)
 
-    nl_dof, nl_qadr = np.array(plan.nl_dof, dtype=int), np.array(plan.nl_qadr, dtype=int)
-    nl_lo, nl_hi = np.array(plan.nl_lo), np.array(plan.nl_hi)
-    nl_ke, nl_kf, nl_w = np.array(plan.nl_k_ext), np.array(plan.nl_k_flex), np.array(plan.nl_width)
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
-    has_nl, has_pd, has_friction = nl_dof.size > 0, pd_dof.size > 0, friction_cols.size > 0
+    has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
     st_dof = np.array(plan.st_dof, dtype=int)
 
     jac = np.zeros((m.ntendon, m.nv))
@@ -133,8 +130,7 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
         mujoco.mju_sparse2dense(jac, data.ten_J, rownnz, rowadr, colind)
         qfrc = -(tension[k] @ jac[tendon])
         if has_nl:
-            q = data.qpos[nl_qadr]
-            qfrc[nl_dof] += nl_ke * np.exp(-(q - nl_lo) / nl_w) - nl_kf * np.exp((q - nl_hi) / nl_w)
+            plan.add_passive_moments(data.qpos, qfrc)
         if has_pd:
             speed = np.maximum(np.abs(data.qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n

@@ -1,6 +1,7 @@
 """Functional forms and pairs: tendon friction in the capstan form is named as tendon friction at the
 right exotendon, its form chosen over the linearised one with the evidence, and the gap closes to the
-noise floor; a Coulomb friction beside a stronger non-linear stiffness at another joint: both named.
+noise floor; a cubic passive stiffness likewise against the double-exponential form; a Coulomb
+friction beside a stronger non-linear stiffness at another joint: both named.
 The first forms (linear tendon friction, plain Coulomb friction) must be named in their own form, not
 as their second one: test_identify.py's matrix cases require it (``named_exactly``)."""
 
@@ -58,6 +59,21 @@ def test_capstan_friction_is_named_as_tendon_friction_at_its_exotendon_and_close
     assert rms["tendon_friction"] > 2 * rms["tendon_friction_capstan"]      # the linear form does not fit
     floor = EXPLAINED_FACTOR * d.noise_sd_rad
     assert max(d.final.heldout_rms.values()) <= floor, (d.final.heldout_rms, floor)   # at the noise floor
+
+
+def test_a_cubic_passive_stiffness_is_named_in_its_own_form_and_closes_to_the_noise(model):
+    """A passive moment of another shape than the library's double exponential (a cubic hardening
+    spring about the resting angle, stiffening over the whole range): named as passive stiffness at its
+    joint, the cubic form chosen over the double exponential with the evidence (measured: held-out RMS
+    0.20 against 0.24 deg, 17 noise SDs), k3 within 10 %, the gap at the noise floor."""
+    assert forms_of("nonlinear_passive_stiffness") == ["nonlinear_passive_stiffness", "nonlinear_passive_stiffness_cubic"]
+    d = _diagnose(model, [EffectInstance("nonlinear_passive_stiffness_cubic", "pip", {"k3_Nm_per_rad3": 0.007})])
+    assert [(e.name, e.location) for e in d.effects] == [("nonlinear_passive_stiffness_cubic", "pip")]
+    assert d.effects[0].parameters["k3_Nm_per_rad3"] == pytest.approx(0.007, rel=0.1)
+    [selection] = d.forms
+    assert selection["chosen"] == "nonlinear_passive_stiffness_cubic" and selection["distinguishable"]
+    floor = EXPLAINED_FACTOR * d.noise_sd_rad
+    assert max(d.final.heldout_rms.values()) <= floor, (d.final.heldout_rms, floor)
 
 
 def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_too(model):
