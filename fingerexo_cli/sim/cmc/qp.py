@@ -244,7 +244,8 @@ class QpsolversQP:
         min  1/2 |z|^2,   z = [x', e'];   (G/s) diag(1/sqrt(2c)) x' + diag(1/(sqrt(2w) s)) e' = r/s;
         sqrt(2c) x_min <= x' <= sqrt(2c) x_max,   e' = 0 on the hard rows of the fast target.
 
-    A row whose weight is 0 constrains nothing and is left out (its e' fixed at 0)."""
+    A row whose weight is 0 constrains nothing and is left out (its e' fixed at 0); a variable held at
+    one value is substituted out."""
 
     def __init__(self, n_x: int, n_t: int, solver: str, fast: bool = False, hard: np.ndarray | None = None):
         import qpsolvers  # lazy: qpsolvers imports every installed backend (~0.2 s); only cmc.solver needs it
@@ -262,6 +263,7 @@ class QpsolversQP:
         self._lb = np.zeros(n)
         self._ub = np.zeros(n)
         self._previous: np.ndarray | None = None
+        self._previous_free: np.ndarray | None = None
         self._sparse = solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
         self.stats = {"daqp": 0, "osqp": 0, solver: 0}
 
@@ -278,17 +280,24 @@ class QpsolversQP:
         self._lb[:n_x], self._ub[:n_x] = root_c * x_lo, root_c * x_hi
         free_e = ~self._hard & used
         self._lb[n_x:], self._ub[n_x:] = np.where(free_e, -np.inf, 0.0), np.where(free_e, np.inf, 0.0)
-        p, a = self._p, self._a
+        # variables held at one value (a pinned exotendon, e' of a held or unused row) are substituted
+        # out: interior-point solvers (Clarabel) take no box of zero width
+        fixed = self._lb >= self._ub
+        free = ~fixed
+        z = np.where(fixed, self._lb, 0.0)
+        p, a = self._p[np.ix_(free, free)], self._a[:, free]
+        b = b - self._a[:, fixed] @ z[fixed]
         if self._sparse:
             p, a = sp.csc_matrix(p), sp.csc_matrix(a)
-        problem = self._qpsolvers.Problem(p, self._q, A=a, b=b, lb=self._lb, ub=self._ub)
+        problem = self._qpsolvers.Problem(p, self._q[free], A=a, b=b, lb=self._lb[free], ub=self._ub[free])
         self.stats[self.solver] += 1
-        solution = self._qpsolvers.solve_problem(problem, solver=self.solver, initvals=self._previous)
-        z = solution.x
-        if not solution.found or z is None or not np.all(np.isfinite(z)):
+        start = self._previous[free] if self._previous is not None and np.array_equal(self._previous_free, free) else None
+        solution = self._qpsolvers.solve_problem(problem, solver=self.solver, initvals=start)
+        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
             self._previous = None
             return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan),
                             status=f"{self.solver}: no solution", ok=False)
-        self._previous = z
-        x = np.clip(z[:n_x] / root_c, x_lo, x_hi)
+        z[free] = solution.x
+        self._previous, self._previous_free = z, free
+        x = np.clip(z[:n_x] / root_c, x_lo, np.maximum(x_lo, x_hi))
         return QPResult(x=x, error=rhs - gain @ x, status=f"solved ({self.solver})", ok=True)

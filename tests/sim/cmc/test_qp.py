@@ -349,3 +349,20 @@ def test_a_qp_with_non_finite_gains_is_not_solved():
     gain[0, 0] = np.nan
     result = DaqpQP(10, 6).solve(gain, rhs, lo, hi, weights, cost)
     assert not result.ok and np.isnan(result.x).all()
+
+
+def test_the_qpsolvers_path_holds_pinned_variables_and_the_fast_targets_rows():
+    """A pinned variable (lo == hi: a device's exotendon) and the fast target's held rows are boxes of
+    zero width, which Clarabel refuses: they are substituted out, and the answer is DAQP's."""
+    pytest.importorskip("clarabel", reason="the test extra installs Clarabel (pip install 'fingerexo[test]')")
+    from fingerexo_cli.sim.cmc.qp import make_qp
+
+    gain, rhs, lo, hi, weights, cost = _structured_sequence(1, "plain")[5]
+    lo, hi = lo.copy(), hi.copy()
+    lo[4] = hi[4] = 0.2
+    hard = np.r_[np.ones(N_FIN, bool), np.zeros(N_FIN, bool)]
+    for fast in (False, True):
+        want = DaqpQP(10, 6, fast=fast, hard=hard).solve(gain, rhs, lo, hi, weights, cost)
+        got = make_qp("clarabel", 10, 6, fast=fast, hard=hard).solve(gain, rhs, lo, hi, weights, cost)
+        assert got.ok and got.x[4] == pytest.approx(0.2, abs=1e-12)
+        np.testing.assert_allclose(got.x, want.x, rtol=0, atol=1e-6)
