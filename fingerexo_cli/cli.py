@@ -174,6 +174,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
                                                             help="also write the finger-side tension a load "
                                                                  "cell reads (force_finger_<EXO>), with this noise SD, N"),
           seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
+          input_design: str = typer.Option("multisine", "--input", help="input tensions: multisine, or staircase "
+                                           "(levels held 1 s, joined by ramps at two speeds)"),
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s (0.1-600)", min=0.1, max=600),
           rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz (1-10000, at most the model's "
                                         "simulation rate)", min=1, max=10_000),
@@ -200,6 +202,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise typer.Exit()
     if out is None:
         raise SpecError("synth: option '--out' is required (a .csv or .parquet file)")
+    if input_design not in ("multisine", "staircase"):
+        raise SpecError(f"--input: '{input_design}' is not an input design (allowed: multisine, staircase)")
     hidden = parse_effects(effect, location, param, built, exotendons)
     if rate_hz * built.opt.timestep > 1.0 + 1e-9:
         raise SpecError(f"--rate-hz {rate_hz:g}: above the model's simulation rate ({1 / built.opt.timestep:g} Hz)")
@@ -207,7 +211,7 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
     trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
                        effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
-                       load_cell_noise_N=load_cell_noise_n)
+                       load_cell_noise_N=load_cell_noise_n, input_design=input_design)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
     console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
 

@@ -1,5 +1,5 @@
 """Synthetic measured trials: exotendon tensions as multisines (a sum of sines with random phases, from
-``seed``) that move the finger through its range, simulated by :func:`replay_measured` on a model, with
+``seed``) or staircases (levels held, joined by ramps at two speeds) that move the finger through its range, simulated by :func:`replay_measured` on a model, with
 Gaussian sensor noise on the angles. Different seeds give different inputs (fitting vs held-out trials).
 """
 
@@ -57,11 +57,35 @@ def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitu
     return np.maximum(base + amplitude * ramp * signal / np.sqrt(len(FREQUENCIES_HZ) / 2), 0.0)
 
 
+LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)     # staircase: tension levels, multiples of the amplitude
+HOLD_S = 1.0                              # each level held this long (the finger comes to rest)
+RAMP_S = (0.3, 1.5)                       # level changes, fast or slow (speed reversals at two speeds)
+INPUTS = ("multisine", "staircase")
+
+
+def staircase(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitude: float) -> np.ndarray:
+    """Tension levels held for HOLD_S, joined by ramps of RAMP_S[0] or RAMP_S[1] (drawn per change): the
+    finger rests at several postures and loads (where dry friction sticks and viscous damping does not
+    act) and moves between them at two speeds in both directions (a dry friction's force is the same at
+    both, a viscous one's is not). Levels and ramp speeds are drawn from ``rng``; consecutive levels differ."""
+    knots_t, knots_v, t, level = [0.0], [0.0], 0.0, 0.0
+    while t < time_s[-1]:
+        knots_t.append(t + HOLD_S)
+        knots_v.append(level)
+        level = rng.choice([v for v in LEVELS if v != level])
+        t += HOLD_S + rng.choice(RAMP_S)
+        knots_t.append(t)
+        knots_v.append(level)
+    signal = np.interp(time_s, knots_t, knots_v)
+    return np.maximum(base + amplitude * signal, 0.0)
+
+
 def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float = 10.0, rate_hz: float = 100.0,
                noise_deg: float = 0.0, seed: int = 0, outputs: list[str] | None = None,
                path: Path | None = None, effects: list[EffectInstance] | None = None,
                noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
-               load_cell_noise_N: float | None = None, input_delay_s: float = 0.0) -> MeasuredTrial:
+               load_cell_noise_N: float | None = None, input_delay_s: float = 0.0,
+               input_design: str = "multisine") -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
     or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
@@ -69,12 +93,16 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     load cell would read (``force_finger_<EXO>``: the tension that reached the finger in the simulation, after
     the hidden slack and friction, plus Gaussian noise of that SD). ``input_delay_s`` delays the tension that
     reaches the model behind the one recorded (a transport delay of the rig: an effect outside the
-    library, for the workflow's ``partial`` verdict)."""
+    library, for the workflow's ``partial`` verdict). ``input_design``: ``multisine`` (the default) or
+    ``staircase`` (levels, holds and speed reversals at two speeds: :func:`staircase`)."""
+    if input_design not in INPUTS:
+        raise ValueError(f"input_design {input_design!r}: one of {', '.join(INPUTS)}")
+    shape = multisine if input_design == "multisine" else staircase
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
     held = dict(zip(exotendons, holding_tensions(model, exotendons)))
     base = {e: max(BASE_TENSION_N.get(e, 2.0) + held[e] - HOLD_REF_N.get(e, held[e]), MIN_BASE_N) for e in exotendons}
-    tension = {e: multisine(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
+    tension = {e: shape(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
     applied = {e: np.interp(time - input_delay_s, time, v) for e, v in tension.items()} if input_delay_s else tension
     start = MeasuredTrial(path or Path("synthetic"), time, applied, {}, {})
     simulated = replay_measured(make_plan(model, exotendons, effects or []), start, exotendons, outputs)
