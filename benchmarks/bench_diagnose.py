@@ -18,7 +18,9 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 * (c) coloured noise: every effect (large) under 0.4 deg of noise low-passed at 5 Hz plus 0.2 deg of
   slow drift, and 10 clean seeds under the same noise (false positives);
 * (d) outside the library: a 50 ms transport delay between the measured and the delivered tension (the
-  right answer: ``partial``).
+  right answer: ``partial``);
+* (e) inputs: Coulomb friction or viscous damping at DIP beside the large passive stiffness at PIP, 0.4
+  deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d] [--pairs N]
 """
@@ -88,6 +90,16 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                                 **COLOURED)
             out["c"].append(r | {"case": f"clean, seed {seed}", "right": not r["named"], "clean": True})
             bar.advance(task)
+    if "e" in blocks:
+        out["e"] = []
+        stiffness = by_name["nonlinear_passive_stiffness"].instance("large")
+        for friction in (EffectInstance("coulomb_friction", "dip", {"f_Nm": 1e-3}),
+                         EffectInstance("joint_damping", "dip", {"c_Nms": 1e-3, "exponent": 1.0})):
+            for design in ("multisine", "staircase"):
+                r = run_matrix_case(model, exo, [friction, stiffness], 0.4, input_design=design)
+                out["e"].append(r | {"case": f"{friction.name}@dip + stiffness@pip, 0.4 deg, {design}",
+                                     "right": bool(r["named_exactly"])})
+                bar.advance(task)
     if "d" in blocks:
         out["d"] = []
         for noise in NOISE_LEVELS_DEG:
@@ -100,7 +112,8 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
 def block_tables(console, blocks: dict[str, list[dict]]) -> None:
     titles = {"a": "(a) second functional forms", "b": "(b) two effects at two locations",
               "c": "(c) coloured noise (0.4 deg low-passed at 5 Hz + 0.2 deg drift)",
-              "d": "(d) outside the library (right: partial)"}
+              "d": "(d) outside the library (right: partial)",
+              "e": "(e) inputs: dry vs viscous friction beside a stronger stiffness, multisine vs staircase"}
     for key, rows in blocks.items():
         table = Table(title=titles[key])
         for column in ("case", "named", "forms chosen", "verdict", "right", "s"):
@@ -125,7 +138,7 @@ def main() -> None:
     parser.add_argument("--effects", nargs="*", default=None)
     parser.add_argument("--noise", nargs="*", type=float, default=None, help="noise levels, deg (default 0.2 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
-    parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d (module docstring)")
+    parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d, e (module docstring)")
     parser.add_argument("--pairs", type=int, default=None, help="block (b): the first N pairs")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
