@@ -59,6 +59,10 @@ COMMANDS = {
 }
 
 
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _wait_until_working(process: subprocess.Popen, out: Path, kind: str) -> None:
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -91,7 +95,10 @@ def test_ctrl_c_stops_cleanly(command, tmp_path):
     argv_of, kind = COMMANDS[command]
     out = tmp_path / ("out" if kind == "folder" else "out.csv")
     argv = argv_of(tmp_path, out)
-    process = subprocess.Popen([sys.executable, "-m", "fingerexo_cli.cli", *argv], stdout=subprocess.PIPE,
+    # (preexec_fn: a Ctrl-C-able child even where pytest itself runs with SIGINT ignored, as a background
+    # job of a non-interactive shell does, which every child would otherwise inherit)
+    process = subprocess.Popen([sys.executable, "-m", "fingerexo_cli.cli", *argv], preexec_fn=_sigint_default,
+                               stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         _wait_until_working(process, out, kind)
