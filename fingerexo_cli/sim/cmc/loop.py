@@ -210,6 +210,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     ref_q, ref_qd = now_q[:, problem.ref_index], now_qd[:, problem.ref_index]
     held = (np.ptp(ref_q, axis=0) == 0.0) if n_steps > 1 else np.zeros(len(dofs), dtype=bool)
     held_error_rad = np.deg2rad(HELD_COLUMN_ERROR_DEG)
+    any_held = bool(held.any())
     lin = Linearizer(m, horizon_s=interval, stiffness_dofs=dofs, frequent_dofs=dofs[~held])
     dyn = ActivationDynamics(m, muscles, interval)
     qp = make_qp(cmc.solver, len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"),
@@ -242,7 +243,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
 
         t0 = clock()
         # K's columns: the joints the reference moves, and a held one where it is off its reference
-        lin.linearize(data, dofs[~held | (np.abs(data.qpos[qadr] - ref_q[k]) > held_error_rad)])
+        lin.linearize(data, dofs[~held | (np.abs(data.qpos[qadr] - ref_q[k]) > held_error_rad)] if any_held else None)
         t_lin += clock() - t0
         qdd_des = ref_qdd[k] + cmc.kv * (ref_qd[k] - data.qvel[dofs]) + cmc.kp * (ref_q[k] - data.qpos[qadr])
         gain = lin.qacc_per_unit[gain_index].T * problem.var_scale
