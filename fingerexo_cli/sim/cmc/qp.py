@@ -270,7 +270,7 @@ class QpsolversQP:
     def solve(self, gain: np.ndarray, rhs: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray,
               weights: np.ndarray, cost: np.ndarray) -> QPResult:
         n_x, n_t = self.n_x, self.n_t
-        scale = np.maximum(np.abs(gain).max(axis=1), 1e-12)
+        scale = _row_scale(gain)
         root_c = np.sqrt(2.0 * cost)
         used = weights > 0
         self._a[:, :n_x] = np.where(used[:, None], gain / scale[:, None] / root_c, 0.0)
