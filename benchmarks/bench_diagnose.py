@@ -12,7 +12,9 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 
 * (a) forms: each effect that has a second functional form in the library, hidden in that form
   (tendon friction in the capstan form, Coulomb friction with a Stribeck peak, passive stiffness as a
-  cubic spring), 0.2 and 1 deg;
+  cubic spring, a strap with free play, a segment's centre of mass moved, a sensor's gain off, slack
+  taken up gradually, a muscle's passive curve shifted; damping as a power law, n = 0.5, where the
+  right answer also needs n != 1), 0.2 and 1 deg;
 * (b) pairs: two effects at two different locations, every pair of the library's screened effects
   (``--pairs N``: the first N pairs), 0.2 deg;
 * (c) coloured noise: every effect (large) under 0.4 deg of noise low-passed at 5 Hz plus 0.2 deg of
@@ -47,7 +49,10 @@ TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent"
 
 
 SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "dip",
-                "nonlinear_passive_stiffness_cubic": "pip"}
+                "nonlinear_passive_stiffness_cubic": "pip", "interface_compliance_deadband": "exo_mid",
+                "segment_mass_com": "midph", "sensor_offset_gain": "mcp", "cable_slack_smooth": "TE",
+                "passive_muscle_shift": "FDPI"}
+POWER_LAW_DAMPING = EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 0.5})   # its second form
 COLOURED = dict(noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2)
 DELAY_S = 0.05
 
@@ -70,6 +75,13 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
             for noise in NOISE_LEVELS_DEG:
                 r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise)
                 out["a"].append(r | {"case": f"{name}@{location}, {noise:g} deg", "right": _right(r)})
+                bar.advance(task)
+        if not effects or "joint_damping" in effects:
+            for noise in NOISE_LEVELS_DEG:
+                r = run_matrix_case(model, exo, [POWER_LAW_DAMPING], noise)
+                right = _right(r) and any(e["name"] == "joint_damping" and abs(e["parameters"]["exponent"] - 1.0) > 0.1
+                                          for e in r["named"])
+                out["a"].append(r | {"case": f"joint_damping (power law, n = 0.5)@mcp, {noise:g} deg", "right": right})
                 bar.advance(task)
     if "b" in blocks:
         screened = [c for c in CASES if c.name not in SECOND_FORMS]

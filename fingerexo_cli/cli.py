@@ -246,10 +246,12 @@ def diagnose(model: Path = typer.Option(DEFAULT_MODEL, "--model", help="MJCF mod
                       f"{e['name']} at {e['location']}: {params}")
     else:
         table.add_row("named", "none (no candidate lowers the held-out error significantly)")
-    if report["runner_up"]:
-        r = report["runner_up"]
-        verdict = "distinguishable" if report["distinguishable"] else "NOT distinguishable within the noise"
-        table.add_row("runner-up", f"{r['name']} at {r['location']}: {r['z_behind']:.1f} noise SDs behind ({verdict})")
+    named_steps = [s for s in report["steps"] if s.get("significant") and s.get("runner_up")]
+    for s in named_steps:
+        r = s["runner_up"]
+        verdict = "distinguishable" if s["distinguishable"] else "NOT distinguishable within the noise"
+        label = "runner-up" if len(named_steps) == 1 else f"runner-up to {s['best']['name']} at {s['best']['location']}"
+        table.add_row(label, f"{r['name']} at {r['location']}: {r['z_behind']:.1f} noise SDs behind ({verdict})")
     table.add_row("gap before -> after", f"{np.rad2deg(report['gap_before']):.3f} -> {np.rad2deg(report['gap_after']):.3f} deg RMS")
     table.add_row("verdict", f"{report['verdict']}: {report['verdict_reason']}")
     table.add_row("run time", f"{report['timing_s']['total_with_io']:.1f} s")

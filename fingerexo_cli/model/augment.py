@@ -62,6 +62,9 @@ def write_augmented(nominal_path: Path, model: mujoco.MjModel, exotendons: list[
             scale = aug.body_mass[b] / model.body_mass[b]
             body.mass = float(aug.body_mass[b])
             body.fullinertia = np.array(body.fullinertia) * scale
+        if not np.array_equal(aug.body_ipos[b], model.body_ipos[b]):       # a moved centre of mass
+            body = spec.body(model.body(b).name)
+            body.ipos = np.array(body.ipos) + (aug.body_ipos[b] - model.body_ipos[b])
     for a in range(model.nu):
         if not np.array_equal(aug.actuator_biasprm[a], model.actuator_biasprm[a]):
             actuator = spec.actuator(model.actuator(a).name)
@@ -126,12 +129,12 @@ class PassiveEffects:
         if pdof.size:
             v = d.qvel[pdof.astype(int)]
             d.qfrc_passive[pdof.astype(int)] -= c * np.sign(v) * np.abs(v) ** n
-        if np.any(self.mu) or np.any(self.slack):
+        if np.any(self.mu) or np.any(self.slack) or np.any(plan.slack_smooth_N):
             tension = np.maximum(-d.actuator_force[self.exo_act], 0.0)
             m.tendon_frictionloss[self.exo_tendon] = self.plan.tendon_friction_N(tension, d.ten_velocity[self.exo_tendon])
-            if np.any(self.slack):
+            if np.any(self.slack) or np.any(plan.slack_smooth_N):
                 mujoco.mju_sparse2dense(self.jac, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
-                d.qfrc_passive += np.minimum(tension, self.slack) @ self.jac[self.exo_tendon]
+                d.qfrc_passive += plan.lost_N(tension) @ self.jac[self.exo_tendon]
 
     def __enter__(self):
         if self.active:

@@ -33,6 +33,22 @@ TENDON_SMOOTHING_M_S = 0.002
 MIN_SPEED_RAD_S = 0.01              # power-law damping: |v| is floored here (n < 1 diverges at rest)
 
 
+def dead_band(x: np.ndarray, play: np.ndarray | float) -> np.ndarray:
+    """x less the free play: 0 for |x| <= play, sign(x) (|x| - play) beyond."""
+    return np.sign(x) * np.maximum(np.abs(x) - play, 0.0)
+
+
+def lost_to_slack_N(tension_N, slack_N, smooth_N):
+    """Tension spent taking up an exotendon's slack: min(T, T0) for slack taken up at once (a dead zone:
+    the finger feels max(T - T0, 0)), T1 (1 - e^(-T/T1)) for slack taken up gradually (the finger feels
+    T - T1 (1 - e^(-T/T1)): T^2 / 2 T1 at first, T - T1 once taut); the two add."""
+    smooth = np.asarray(smooth_N, float)
+    safe = np.where(smooth > 0, smooth, 1.0)
+    gradual = np.where(smooth > 0, -safe * np.expm1(-np.maximum(tension_N, 0.0) / safe), 0.0)
+    hard = np.minimum(tension_N, slack_N)
+    return hard + np.minimum(gradual, np.maximum(tension_N - hard, 0.0))
+
+
 @dataclass(frozen=True)
 class Param:
     name: str
@@ -63,6 +79,11 @@ class Plan:
     cu_qadr: list[int] = field(default_factory=list)
     cu_rest: list[float] = field(default_factory=list)
     cu_k3: list[float] = field(default_factory=list)
+    db_dof: list[int] = field(default_factory=list)          # strap free play (dead band) terms
+    db_qadr: list[int] = field(default_factory=list)
+    db_rest: list[float] = field(default_factory=list)
+    db_k: list[float] = field(default_factory=list)
+    db_play: list[float] = field(default_factory=list)
     st_dof: list[int] = field(default_factory=list)          # Stribeck friction: dof_frictionloss set per step
     st_base: list[float] = field(default_factory=list)
     st_coulomb: list[float] = field(default_factory=list)
@@ -71,7 +92,9 @@ class Plan:
     tendon_mu: np.ndarray = None                             # per exotendon: friction force = mu * tension
     tendon_wrap: np.ndarray = None                           # per exotendon: capstan mu * wrap angle (rad)
     slack_N: np.ndarray = None                               # per exotendon: tension taken up by slack
+    slack_smooth_N: np.ndarray = None                        # per exotendon: slack taken up gradually
     sensor_offset_rad: dict[str, float] = field(default_factory=dict)
+    sensor_gain: dict[str, float] = field(default_factory=dict)     # measured q = (1 + g) q + offset
     _moments: list | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -79,34 +102,51 @@ class Plan:
         self.tendon_mu = np.zeros(n) if self.tendon_mu is None else self.tendon_mu
         self.tendon_wrap = np.zeros(n) if self.tendon_wrap is None else self.tendon_wrap
         self.slack_N = np.zeros(n) if self.slack_N is None else self.slack_N
+        self.slack_smooth_N = np.zeros(n) if self.slack_smooth_N is None else self.slack_smooth_N
+
+    def lost_N(self, tension_N: np.ndarray) -> np.ndarray:
+        """Tension taken up by the exotendons' slack for measured tensions (exotendons x samples or a vector)."""
+        shape = (-1,) + (1,) * (np.ndim(tension_N) - 1)
+        return lost_to_slack_N(tension_N, self.slack_N.reshape(shape), self.slack_smooth_N.reshape(shape))
 
     def transmitted(self, tension_N: np.ndarray) -> np.ndarray:
         """Tension reaching the finger for measured tensions (exotendons x samples or a vector)."""
-        slack = self.slack_N.reshape((-1,) + (1,) * (np.ndim(tension_N) - 1))
-        return np.maximum(tension_N - slack, 0.0)
+        return tension_N - self.lost_N(tension_N)
+
+    def to_sensor(self, joint: str, q: np.ndarray) -> np.ndarray:
+        """What the angle sensor of ``joint`` reads for the true angle ``q``."""
+        return (1.0 + self.sensor_gain.get(joint, 0.0)) * q + self.sensor_offset_rad.get(joint, 0.0)
+
+    def from_sensor(self, joint: str, reading: np.ndarray) -> np.ndarray:
+        """The true angle of ``joint`` for its sensor's ``reading``."""
+        return (reading - self.sensor_offset_rad.get(joint, 0.0)) / (1.0 + self.sensor_gain.get(joint, 0.0))
 
     @property
     def per_step(self) -> bool:
-        return bool(self.nl_dof or self.cu_dof or self.pd_dof or self.st_dof or np.any(self.tendon_mu)
+        return bool(self.nl_dof or self.cu_dof or self.db_dof or self.pd_dof or self.st_dof or np.any(self.tendon_mu)
                     or np.any(self.tendon_wrap))
 
     @property
     def has_passive_moments(self) -> bool:
-        return bool(self.nl_dof or self.cu_dof)
+        return bool(self.nl_dof or self.cu_dof or self.db_dof)
 
     def add_passive_moments(self, qpos: np.ndarray, qfrc: np.ndarray) -> None:
-        """Add the nonlinear passive joint moments (double-exponential and cubic forms) at ``qpos`` to the
-        generalised force ``qfrc`` (in place)."""
+        """Add the nonlinear passive joint moments (double-exponential, cubic and dead-band forms) at
+        ``qpos`` to the generalised force ``qfrc`` (in place)."""
         if self._moments is None:       # (the effects are installed before the first step)
-            self._moments = ([np.asarray(x, int) for x in (self.nl_dof, self.nl_qadr, self.cu_dof, self.cu_qadr)]
-                             + [np.asarray(x, float) for x in (self.nl_lo, self.nl_hi, self.nl_k_ext, self.nl_k_flex,
-                                                               self.nl_width, self.cu_rest, self.cu_k3)])
-        nl_dof, nl_qadr, cu_dof, cu_qadr, lo, hi, k_ext, k_flex, width, rest, k3 = self._moments
+            ints = (self.nl_dof, self.nl_qadr, self.cu_dof, self.cu_qadr, self.db_dof, self.db_qadr)
+            floats = (self.nl_lo, self.nl_hi, self.nl_k_ext, self.nl_k_flex, self.nl_width, self.cu_rest, self.cu_k3,
+                      self.db_rest, self.db_k, self.db_play)
+            self._moments = [np.asarray(x, int) for x in ints] + [np.asarray(x, float) for x in floats]
+        (nl_dof, nl_qadr, cu_dof, cu_qadr, db_dof, db_qadr,
+         lo, hi, k_ext, k_flex, width, rest, k3, db_rest, db_k, db_play) = self._moments
         if nl_dof.size:
             q = qpos[nl_qadr]
             qfrc[nl_dof] += k_ext * np.exp(-(q - lo) / width) - k_flex * np.exp((q - hi) / width)
         if cu_dof.size:
             qfrc[cu_dof] -= k3 * (qpos[cu_qadr] - rest) ** 3
+        if db_dof.size:
+            qfrc[db_dof] -= db_k * dead_band(qpos[db_qadr] - db_rest, db_play)
 
     def stribeck_frictionloss(self, speed: np.ndarray) -> np.ndarray:
         """The friction level of the Stribeck dofs at joint speeds ``speed``: f_c + (f_s - f_c) e^-(v/v_s)^2
@@ -131,6 +171,7 @@ class Effect(ABC):
     description = ""
     params: tuple[Param, ...] = ()
     screened = True           # False: a second functional form, tried against its family's screened form
+    nested_start: dict[str, float] = {}   # a form's parameters where it is its family's screened form (its fit's start)
 
     # --- where it can be -------------------------------------------------------------------------
     def locations(self, model: mujoco.MjModel, exotendons: list[str]) -> list[str]:
@@ -170,6 +211,19 @@ class Effect(ABC):
     def offset(self, ctx, location: str, shape: dict[str, float]) -> np.ndarray | None:
         """A part of tau_eff that does not scale with the linear parameters (n_samples, nv)."""
         return None
+
+    def tau(self, ctx, location: str, p: dict[str, float]) -> np.ndarray:
+        """tau_eff (n_samples, nv) at parameters ``p``: the regressors times the linear parameters, plus
+        the offset (what a named effect takes off the inverse-dynamics residual)."""
+        shape = {q.name: p[q.name] for q in self.params if q.shape}
+        phi = self.regressors(ctx, location, shape)
+        off = self.offset(ctx, location, shape)
+        out = np.zeros_like(ctx.residual)
+        if phi is not None and phi.shape[0]:
+            out += np.tensordot(np.array([p[q.name] for q in self.params if not q.shape]), phi, axes=1)
+        if off is not None:
+            out += off
+        return out
 
     # --- what the effect is, as a curve -----------------------------------------------------------
     @abstractmethod
@@ -480,6 +534,36 @@ class CableSlack(Effect):
         return _span(visited[f"T_{location}"])
 
 
+class CableSlackSmooth(Effect):
+    """Slack taken up gradually: the cable straightens and its sheath's return spring stiffens as the
+    tension rises, so the finger feels T - T1 (1 - e^(-T/T1)) (T^2 / 2 T1 at first, T - T1 once taut)
+    instead of the dead zone max(T - T0, 0) of ``cable_slack``, of which this is a smooth form."""
+    name = "cable_slack_smooth"
+    family = "cable_slack"
+    kind = "exotendon"
+    description = "exotendon slack taken up gradually: T - T1 (1 - exp(-T/T1))"
+    params = (Param("slack_N", "N", 0.0, 3.0, 0.3, shape=True),)
+    mjcf = False
+    screened = False
+
+    def install(self, plan, location, p):
+        plan.slack_smooth_N[plan.exotendons.index(location)] += p["slack_N"]
+
+    def offset(self, ctx, location, shape):
+        i = ctx.exotendons.index(location)
+        lost = lost_to_slack_N(ctx.tension[:, i], 0.0, shape["slack_N"])
+        return lost[:, None] * ctx.tendon_jac[:, i]
+
+    def regressors(self, ctx, location, shape):
+        return np.zeros((0, len(ctx.qpos), ctx.model.nv))
+
+    def curve(self, p, grid, model, location):
+        return grid - lost_to_slack_N(grid, 0.0, p["slack_N"])
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"T_{location}"])
+
+
 class ActuatorInertia(Effect):
     """Reflected inertia of the device's drive at a joint (MJCF ``armature``, kg m^2)."""
     name = "actuator_inertia"
@@ -523,7 +607,45 @@ class InterfaceCompliance(Effect):
         return out
 
     def curve(self, p, grid, model, location):
-        return -p["k_Nm_per_rad"] * grid
+        return -p["k_Nm_per_rad"] * (grid - model.qpos_spring[_qadr(model, location)])
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"q_{location}"])
+
+
+class InterfaceComplianceDeadband(Effect):
+    """A loose strap: the link turns freely within +-delta of its rest angle q_s before the cuff's
+    torsional stiffness k takes up the load (free play, then the linear strap),
+
+        tau(q) = -k sign(q - q_s) max(|q - q_s| - delta, 0),
+
+    a form of ``interface_compliance`` (delta = 0 is that form). Acts as a joint moment each step."""
+    name = "interface_compliance_deadband"
+    family = "interface_compliance"
+    kind = "exo_joint"
+    description = "strap free play +-delta, then torsional stiffness"
+    params = (Param("k_Nm_per_rad", "N m/rad", 0.0, 0.2, 0.01), Param("play_rad", "rad", 0.0, 0.3, 0.05, shape=True))
+    mjcf = False
+    screened = False
+    nested_start = {"play_rad": 0.0}
+
+    def install(self, plan, location, p):
+        m = plan.model
+        plan.db_dof.append(_dof(m, location))
+        plan.db_qadr.append(_qadr(m, location))
+        plan.db_rest.append(float(m.qpos_spring[_qadr(m, location)]))
+        plan.db_k.append(p["k_Nm_per_rad"])
+        plan.db_play.append(p["play_rad"])
+
+    def regressors(self, ctx, location, shape):
+        m = ctx.model
+        x = ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)]
+        out = np.zeros((1, len(x), m.nv))
+        out[0, :, _dof(m, location)] = -dead_band(x, shape["play_rad"])
+        return out
+
+    def curve(self, p, grid, model, location):
+        return -p["k_Nm_per_rad"] * dead_band(grid - model.qpos_spring[_qadr(model, location)], p["play_rad"])
 
     def curve_axis(self, visited, location):
         return _span(visited[f"q_{location}"])
@@ -571,6 +693,45 @@ class SegmentMass(ConstantEffect):
         return -ctx.mass_regressor(location)
 
 
+def _com_direction(model: mujoco.MjModel, body: int) -> np.ndarray:
+    """Unit vector from a body's origin (its joint) to its centre of mass (x where they coincide)."""
+    r = np.array(model.body_ipos[body])
+    n = np.linalg.norm(r)
+    return r / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+
+class SegmentMassCom(Effect):
+    """A segment's mass distribution off in two ways: its mass (and inertia about its centre of mass)
+    scaled by s, and its centre of mass moved by d along the line from the body's joint to the nominal
+    centre of mass (an added device part sitting distally: d > 0). A form of ``segment_mass`` (d = 0 is
+    that form); the gravitational moment scales by s (r + d) / r, the inertia about the joint by more
+    than the mass. Its curve is that first-moment change, s (r + d) / r - 1."""
+    name = "segment_mass_com"
+    family = "segment_mass"
+    kind = "body"
+    description = "mass scale and centre-of-mass shift of a body"
+    params = (Param("scale", "-", 0.2, 10.0, 1.5), Param("com_shift_m", "m", -0.01, 0.01, 0.002))
+    screened = False
+    nested_start = {"com_shift_m": 0.0}
+
+    def install(self, plan, location, p):
+        m = plan.model
+        b = m.body(location).id
+        m.body_mass[b] *= p["scale"]
+        m.body_inertia[b] *= p["scale"]
+        m.body_ipos[b] += p["com_shift_m"] * _com_direction(m, b)
+
+    def tau(self, ctx, location, p):
+        return ctx.force_change(make_plan(ctx.model, ctx.exotendons, [EffectInstance(self.name, location, p)]).model)
+
+    def curve(self, p, grid, model, location):
+        r = float(np.linalg.norm(model.body_ipos[model.body(location).id]))
+        return np.full_like(grid, p["scale"] * (r + p["com_shift_m"]) / max(r, 1e-9) - 1.0)
+
+    def curve_axis(self, visited, location):
+        return np.zeros(1)
+
+
 class SensorOffset(ConstantEffect):
     """A constant offset of an angle sensor (encoder zero), rad; the physics is unchanged."""
     name = "sensor_offset"
@@ -584,6 +745,43 @@ class SensorOffset(ConstantEffect):
 
     def regressors(self, ctx, location, shape):
         return ctx.angle_sensitivity(location)[None]    # measured q = true q + offset: r ~ dF/dq offset
+
+
+class SensorOffsetGain(Effect):
+    """A linear calibration error of an angle sensor: q_measured = (1 + g) q + b (offset b, rad, and a
+    gain error g, e.g. a wrong encoder resolution or potentiometer span); the physics is unchanged.
+    A form of ``sensor_offset`` (g = 0 is that form). Its curve is the reading's error b + g q."""
+    name = "sensor_offset_gain"
+    family = "sensor_offset"
+    kind = "channel"
+    description = "angle sensor offset and gain error"
+    params = (Param("offset_rad", "rad", -0.3, 0.3, 0.03), Param("gain", "-", -0.3, 0.3, 0.05))
+    screened = False
+    nested_start = {"gain": 0.0}
+
+    def install(self, plan, location, p):
+        plan.sensor_offset_rad[location] = plan.sensor_offset_rad.get(location, 0.0) + p["offset_rad"]
+        plan.sensor_gain[location] = plan.sensor_gain.get(location, 0.0) + p["gain"]
+
+    def regressors(self, ctx, location, shape):
+        sensitivity = ctx.angle_sensitivity(location)
+        q = ctx.qpos[:, _qadr(ctx.model, location)]
+        return np.stack([sensitivity, sensitivity * q[:, None]])   # the reading's error b + g q ~ dF/dq (b + g q)
+
+    def curve(self, p, grid, model, location):
+        return p["offset_rad"] + p["gain"] * grid
+
+    def curve_axis(self, visited, location):
+        return _span(visited[f"q_{location}"])
+
+
+def passive_force_length(prm: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """MuJoCo's muscle passive force-length curve (mju_muscleBias) per unit peak force, at normalised
+    fibre lengths ``length`` (L = 1 optimal), for a muscle's bias parameters ``prm``."""
+    unit = np.array(prm[:9], float)
+    unit[0:2] = (0.0, 1.0)        # L = len for lengthrange (0, 1)
+    unit[2] = 1.0                 # unit peak force
+    return np.array([-mujoco.mju_muscleBias(float(x), np.array([0.0, 1.0]), 1.0, unit) for x in np.atleast_1d(length)])
 
 
 class PassiveMuscleScale(ConstantEffect):
@@ -606,14 +804,53 @@ class PassiveMuscleScale(ConstantEffect):
     def offset(self, ctx, location, shape):
         return -ctx.muscle_passive(location)
 
+    def curve(self, p, grid, model, location):
+        """The added passive force per unit peak force, (s - 1) f_p(L), over the normalised lengths ``grid``."""
+        return (p["scale"] - 1.0) * passive_force_length(model.actuator_biasprm[named(model).actuator(location)], grid)
+
+    def curve_axis(self, visited, location):
+        return np.linspace(0.75, 1.6, 35)     # normalised fibre lengths from slack to well stretched
+
+
+class PassiveMuscleShift(Effect):
+    """A muscle's passive force-length curve moved along the length axis by delta (in optimal fibre
+    lengths; delta > 0: the passive force sets in earlier, as for a shortened slack length or a mild
+    contracture) and scaled by s: f = s f_p(L + delta). A form of ``passive_muscle_scale`` (delta = 0 is
+    that form). MuJoCo: the bias parameters' operating range [L_lo, L_hi] moved by delta (the active
+    force-length curve, from the gain parameters, is unchanged)."""
+    name = "passive_muscle_shift"
+    family = "passive_muscle_scale"
+    kind = "muscle"
+    description = "scale and length shift of a muscle's passive force"
+    params = (Param("scale", "-", 0.0, 10.0, 2.0), Param("shift", "L_opt", -0.3, 0.3, 0.05))
+    screened = False
+    nested_start = {"shift": 0.0}
+
+    def install(self, plan, location, p):
+        m = plan.model
+        a = named(m).actuator(location)
+        m.actuator_biasprm[a, 7] *= p["scale"]
+        m.actuator_biasprm[a, 0:2] += p["shift"]
+
+    def tau(self, ctx, location, p):
+        return ctx.force_change(make_plan(ctx.model, ctx.exotendons, [EffectInstance(self.name, location, p)]).model)
+
+    def curve(self, p, grid, model, location):
+        prm = model.actuator_biasprm[named(model).actuator(location)]
+        return p["scale"] * passive_force_length(prm, grid + p["shift"]) - passive_force_length(prm, grid)
+
+    def curve_axis(self, visited, location):
+        return np.linspace(0.75, 1.6, 35)
+
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
     NonlinearPassiveStiffness(), NonlinearPassiveStiffnessCubic(), JointDamping(), CoulombFriction(),
     CoulombFrictionStribeck(),
     TendonFriction(), TendonFrictionCapstan(),
-    ActuatorInertia(), InterfaceCompliance(), JointOffset(), SegmentMass(), SensorOffset(), CableSlack(),
-    PassiveMuscleScale())}
+    ActuatorInertia(), InterfaceCompliance(), InterfaceComplianceDeadband(), JointOffset(), SegmentMass(),
+    SegmentMassCom(), SensorOffset(), SensorOffsetGain(), CableSlack(), CableSlackSmooth(),
+    PassiveMuscleScale(), PassiveMuscleShift())}
 
 
 def family_of(name: str) -> str:

@@ -214,3 +214,111 @@ def test_fingerexo_run_accepts_an_augmented_model_and_feels_its_listed_effect(mo
     augmented = run_trial(TrialSpec(model=xml, **base), want_series=False).metrics
     assert nominal["status"] == "ok" and augmented["status"] == "ok", augmented.get("reason")
     assert augmented["mean_force_N_FDSI"] < nominal["mean_force_N_FDSI"] * 0.95
+
+
+# --- the second functional forms ----------------------------------------------------------------------
+
+def test_a_sensor_gain_error_reads_the_angle_scaled_and_offset(model, trial):
+    """q_measured = (1 + g) q + b: once the start (from the reading) has died out, the channel reads
+    the nominal angle scaled and offset; the other channels read the nominal angles."""
+    b, g = 0.03, 0.08
+    read = replay_measured(make_plan(model, EXO, [EffectInstance("sensor_offset_gain", "pip", {"offset_rad": b, "gain": g})]),
+                           trial, EXO)
+    nominal = replay_measured(model, trial, EXO)
+    late = trial.time_s > 2.0
+    for j in nominal.angle_rad:
+        expected = (1 + g) * nominal.angle_rad[j] + b if j == "pip" else nominal.angle_rad[j]
+        np.testing.assert_allclose(read.angle_rad[j][late], expected[late], atol=2e-4)
+
+
+def test_slack_taken_up_gradually_acts_like_its_lower_tension(model, trial):
+    """Smooth slack T1 in TE: the same as measuring T - T1 (1 - e^(-T/T1)) on a slack-free rig, which
+    lies between the tension and the dead zone's max(T - T1, 0)."""
+    t1 = 0.4
+    smooth = replay_measured(make_plan(model, EXO, [EffectInstance("cable_slack_smooth", "TE", {"slack_N": t1})]), trial, EXO)
+    felt = trial.tension_N["TE"] - t1 * (1 - np.exp(-trial.tension_N["TE"] / t1))
+    assert np.all(felt <= trial.tension_N["TE"]) and np.all(felt >= np.maximum(trial.tension_N["TE"] - t1, 0))
+    lower = type(trial)(trial.path, trial.time_s, dict(trial.tension_N) | {"TE": felt}, {}, trial.angle_rad)
+    direct = replay_measured(model, lower, EXO)
+    for j in direct.angle_rad:
+        np.testing.assert_allclose(smooth.angle_rad[j], direct.angle_rad[j], atol=5e-4)
+
+
+def test_a_strap_with_free_play_pushes_only_beyond_the_play(rocking):
+    """The dead-band strap's moment is zero within +-delta of the rest angle and the linear strap's
+    moment less k delta beyond; on a trial it holds the link less than the strap without play."""
+    k, play = 0.05, 0.04
+    plan = make_plan(rocking, EXO, [EffectInstance("interface_compliance_deadband", "exo_dist",
+                                                   {"k_Nm_per_rad": k, "play_rad": play})])
+    dof, adr = rocking.jnt_dofadr[rocking.joint("exo_dist").id], rocking.jnt_qposadr[rocking.joint("exo_dist").id]
+    for x, expected in ((0.5 * play, 0.0), (-0.9 * play, 0.0), (3 * play, -k * 2 * play), (-2 * play, k * play)):
+        qpos, qfrc = rocking.qpos0.copy(), np.zeros(rocking.nv)
+        qpos[adr] = rocking.qpos_spring[adr] + x
+        plan.add_passive_moments(qpos, qfrc)
+        assert qfrc[dof] == pytest.approx(expected, abs=1e-15) and np.count_nonzero(qfrc) <= 1
+    trial = synthesize(rocking, EXO, duration_s=4.0, seed=5)
+    rms = {}
+    for name, inst in {"free": None, "play": plan,
+                       "tight": make_plan(rocking, EXO, [EffectInstance("interface_compliance", "exo_dist", {"k_Nm_per_rad": k})])}.items():
+        rms[name] = np.sqrt(np.mean(replay_measured(inst or rocking, trial, EXO).angle_rad["exo_dist"] ** 2))
+    assert rms["tight"] < rms["play"] < rms["free"], rms
+
+
+def test_a_moved_centre_of_mass_scales_the_segments_own_gravity_moment_like_its_mass(model):
+    """Moving the centre of mass by d along the line from its joint scales that body's gravitational
+    moment about its own joint by (r + d) / r: at rest, the same as scaling its mass by that ratio."""
+    import mujoco
+
+    body = "midph"
+    b = model.body(body).id
+    r = float(np.linalg.norm(model.body_ipos[b]))
+    d = 0.004
+    dof = model.jnt_dofadr[model.body_jntadr[b]]
+    bias = []
+    for inst in (EffectInstance("segment_mass_com", body, {"scale": 1.0, "com_shift_m": d}),
+                 EffectInstance("segment_mass", body, {"scale": (r + d) / r}), None):
+        m = make_plan(model, EXO, [inst] if inst else []).model
+        data = mujoco.MjData(m)
+        data.qpos[:] = model.qpos0 + 0.3
+        mujoco.mj_forward(m, data)
+        bias.append(data.qfrc_bias[dof])
+    assert bias[0] - bias[2] == pytest.approx(bias[1] - bias[2], rel=1e-9)
+    assert abs(bias[0] - bias[2]) > 1e-3 * abs(bias[2])
+
+
+def test_a_shifted_passive_curve_sets_in_earlier_and_with_no_shift_is_the_scaled_one(model):
+    """The passive force of FDPI at a stretched pose: larger with the curve moved to shorter lengths
+    (delta > 0); with delta = 0 the shift form is the scale form exactly."""
+    import mujoco
+
+    a = model.actuator("FDPI").id
+    force = {}
+    for key, inst in {"nominal": None, "scale": EffectInstance("passive_muscle_scale", "FDPI", {"scale": 2.0}),
+                      "shift0": EffectInstance("passive_muscle_shift", "FDPI", {"scale": 2.0, "shift": 0.0}),
+                      "shift": EffectInstance("passive_muscle_shift", "FDPI", {"scale": 2.0, "shift": 0.05})}.items():
+        m = make_plan(model, EXO, [inst] if inst else []).model
+        data = mujoco.MjData(m)
+        data.qpos[[m.joint(j).qposadr[0] for j in ("mcp", "pip", "dip")]] = -0.2      # extended: flexors stretched
+        mujoco.mj_forward(m, data)
+        force[key] = data.actuator_force[a]                 # no activation: the passive force alone
+    assert force["nominal"] < 0
+    assert force["shift0"] == pytest.approx(force["scale"], rel=1e-12)
+    assert force["shift"] < force["scale"] < force["nominal"]        # muscle forces pull: negative
+
+
+@pytest.mark.parametrize("inst", [
+    EffectInstance("interface_compliance_deadband", "exo_mid", {"k_Nm_per_rad": 0.05, "play_rad": 0.03}),
+    EffectInstance("segment_mass_com", "midph", {"scale": 4.0, "com_shift_m": 0.006}),
+    EffectInstance("sensor_offset_gain", "mcp", {"offset_rad": 0.05, "gain": 0.1}),
+    EffectInstance("cable_slack_smooth", "TE", {"slack_N": 0.5}),
+    EffectInstance("passive_muscle_shift", "FDPI", {"scale": 4.0, "shift": 0.03})], ids=lambda i: i.name)
+def test_each_second_forms_inverse_dynamics_force_is_what_it_adds_to_the_trials(rocking, inst):
+    """Effect.tau (what a named form takes off the residual before the next step's screening) against
+    the inverse-dynamics residual of noise-free trials with that form hidden: most of it, right sign."""
+    trials = [synthesize(rocking, EXO, duration_s=3.0, noise_deg=0.0, seed=s, effects=[inst]) for s in (1, 2)]
+    ctx = context_from_trials(rocking, trials, EXO)
+    tau = inst.effect.tau(ctx, inst.location, inst.effect.defaults() | inst.parameters)
+    w = ctx.weight
+    before = np.sum((ctx.residual * w) ** 2)
+    after = np.sum(((ctx.residual - tau) * w) ** 2)
+    assert after < 0.1 * before, (after / before)

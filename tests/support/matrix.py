@@ -66,11 +66,17 @@ CASES = (
     MatrixCase("tendon_friction_capstan", "TFP", {"mu_wrap": 0.2}, {"mu_wrap": 0.6}),
     MatrixCase("actuator_inertia", "mcp", {"inertia_kgm2": 5e-5}, {"inertia_kgm2": 1.5e-4}),
     MatrixCase("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.01}, {"k_Nm_per_rad": 0.03}),
+    MatrixCase("interface_compliance_deadband", "exo_mid", {"k_Nm_per_rad": 0.02, "play_rad": 0.03},
+               {"k_Nm_per_rad": 0.05, "play_rad": 0.05}),
     MatrixCase("joint_offset", "pip", {"delta_rad": 0.05}, {"delta_rad": 0.15}),
     MatrixCase("segment_mass", "midph", {"scale": 2.0}, {"scale": 4.0}),
+    MatrixCase("segment_mass_com", "midph", {"scale": 2.0, "com_shift_m": 0.004}, {"scale": 4.0, "com_shift_m": 0.006}),
     MatrixCase("sensor_offset", "mcp", {"offset_rad": 0.03}, {"offset_rad": 0.08}),
+    MatrixCase("sensor_offset_gain", "mcp", {"offset_rad": 0.03, "gain": 0.03}, {"offset_rad": 0.08, "gain": 0.05}),
     MatrixCase("cable_slack", "TE", {"slack_N": 0.2}, {"slack_N": 0.5}),
+    MatrixCase("cable_slack_smooth", "TE", {"slack_N": 0.2}, {"slack_N": 0.5}),
     MatrixCase("passive_muscle_scale", "FDPI", {"scale": 2.0}, {"scale": 4.0}),
+    MatrixCase("passive_muscle_shift", "FDPI", {"scale": 2.0, "shift": 0.015}, {"scale": 4.0, "shift": 0.03}),
 )
 CASE_BY_NAME = {c.name: c for c in CASES}
 

@@ -12,7 +12,11 @@
    against the winner is below Z_DISTINCT: the data cannot tell the two apart, and both are reported.
 4. Greedy second step: the inverse-dynamics residual less the named effect's force is screened again,
    and another effect is added while held-out error still improves significantly (skipped when what
-   is left of the mean squared error above the noise, mse - sigma^2, is below MIN_GAIN of it).
+   is left of the mean squared error above the noise, mse - sigma^2, is below MIN_GAIN of it). Every
+   step reports its runner-up and whether the data tell it from the step's choice; ``distinguishable``
+   is true only when every step's choice is told from its runner-up.
+5. Joint refit: with two or more effects named, all their parameters are refitted together (each was
+   fitted with the ones before it fixed) and the joint fit is kept where it scores better.
 
 Parameter uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, inflated by N/N_eff
 for the residuals' autocorrelation.
@@ -42,6 +46,7 @@ Z_DISTINCT = 2.0
 FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
 MAX_EFFECTS = 2
 FORM_CANDIDATES = 1          # the best refined candidates whose other functional forms are fitted too
+JOINT_REFIT_NFEV = 15        # the joint refit of the named effects starts near its optimum
 
 
 @dataclass
@@ -117,37 +122,49 @@ def paired_z(r_a: np.ndarray, r_b: np.ndarray, noise: NoiseModel) -> float:
 def refine(model, exotendons, base: list[EffectInstance], start: EffectInstance, fit_trials, heldout_trials,
            outputs, max_nfev: int = 30) -> Candidate:
     """Fit ``start``'s parameters (all of them, shape included) by re-simulation, ``base`` fixed."""
-    effect = LIBRARY[start.name]
-    params = effect.params
-    typical = np.array([p.typical for p in params])
-    lo = np.array([p.lo for p in params]) / typical
-    hi = np.array([p.hi for p in params]) / typical
-    x0 = np.clip(np.array([start.parameters.get(p.name, p.typical) for p in params]) / typical,
+    candidate, _ = refine_jointly(model, exotendons, base, [start], fit_trials, heldout_trials, outputs, max_nfev)
+    return candidate
+
+
+def refine_jointly(model, exotendons, base: list[EffectInstance], starts: list[EffectInstance], fit_trials,
+                   heldout_trials, outputs, max_nfev: int = 30) -> tuple[Candidate, list[dict[str, float]]]:
+    """Fit every parameter of ``starts`` together (in units of their typical magnitudes, bounded) by
+    re-simulation, ``base`` fixed: the candidate (its ``sd`` the last effect's) and each effect's SDs."""
+    specs = [(i, q) for i, s in enumerate(starts) for q in LIBRARY[s.name].params]
+    typical = np.array([q.typical for _, q in specs])
+    lo = np.array([q.lo for _, q in specs]) / typical
+    hi = np.array([q.hi for _, q in specs]) / typical
+    x0 = np.clip(np.array([starts[i].parameters.get(q.name, q.typical) for i, q in specs]) / typical,
                  lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
 
-    def inst(z):
-        return EffectInstance(start.name, start.location, {p.name: float(v) for p, v in zip(params, z * typical)})
+    def instances(z):
+        values = [{} for _ in starts]
+        for (i, q), v in zip(specs, z * typical):
+            values[i][q.name] = float(v)
+        return [EffectInstance(s.name, s.location, v) for s, v in zip(starts, values)]
 
     def fun(z):
-        return residuals(model, exotendons, base + [inst(z)], fit_trials, outputs, FIT_STRIDE)
+        return residuals(model, exotendons, base + instances(z), fit_trials, outputs, FIT_STRIDE)
 
     fit = least_squares(fun, x0, bounds=(lo, hi), diff_step=1e-2, max_nfev=max_nfev, x_scale=1.0)
     r = fit.fun
-    n, k = len(r), len(params)
+    n, k = len(r), len(specs)
     sse = float(r @ r)
-    sd = {}
     try:
         cov = np.linalg.pinv(fit.jac.T @ fit.jac) * sse / max(n - k, 1) * n / _effective_n(r)
-        sd = {p.name: float(np.sqrt(max(cov[i, i], 0.0)) * typical[i]) for i, p in enumerate(params)}
+        sd_all = np.sqrt(np.maximum(np.diag(cov), 0.0)) * typical
     except np.linalg.LinAlgError:
-        sd = {p.name: float("nan") for p in params}
-    fitted = base + [inst(fit.x)]
+        sd_all = np.full(k, np.nan)
+    sds = [{} for _ in starts]
+    for (i, q), v in zip(specs, sd_all):
+        sds[i][q.name] = float(v)
+    fitted = base + instances(fit.x)
     held_r, held_rms = None, {}
     if heldout_trials:
         held_r = residuals(model, exotendons, fitted, heldout_trials, outputs)
         held_rms = _rms_per_channel(model, exotendons, fitted, heldout_trials, outputs)
     n_base = sum(len(LIBRARY[b.name].params) for b in base)
-    return Candidate(fitted, sd, sse, n, n_base + k, held_r, held_rms, int(fit.nfev))
+    return Candidate(fitted, sds[-1], sse, n, n_base + k, held_r, held_rms, int(fit.nfev)), sds
 
 
 def _refine_job(args):
@@ -176,18 +193,9 @@ def _score(c: Candidate, use_heldout: bool) -> float:
 
 
 def _tau_of(ctx: ScreenContext, inst: EffectInstance) -> np.ndarray:
-    """The inverse-dynamics force of a fitted effect (its screening regressors at its parameters)."""
+    """The inverse-dynamics force of a fitted effect (:meth:`Effect.tau` at its parameters)."""
     effect = LIBRARY[inst.name]
-    p = effect.defaults() | inst.parameters
-    shape = {q.name: p[q.name] for q in effect.params if q.shape}
-    phi = effect.regressors(ctx, inst.location, shape)
-    off = effect.offset(ctx, inst.location, shape)
-    tau = np.zeros_like(ctx.residual)
-    if phi is not None and phi.shape[0]:
-        tau += np.tensordot(np.array([p[q.name] for q in effect.params if not q.shape]), phi, axes=1)
-    if off is not None:
-        tau += off
-    return tau
+    return effect.tau(ctx, inst.location, effect.defaults() | inst.parameters)
 
 
 def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[MeasuredTrial],
@@ -260,15 +268,18 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                           "score_before": _score(current, use_heldout), "score_after": _score(best, use_heldout)})
             if not significant:
                 break
-            if step == 0 and len(refined) > 1:
+            if len(refined) > 1:
                 second = refined[1]
                 z = (paired_z(second.heldout_r, best.heldout_r, noise) if use_heldout
                      else (second.bic - best.bic) / 2.0)
-                runner_up = {"name": second.new.name, "location": second.new.location,
-                             "parameters": second.new.parameters, "score": _score(second, use_heldout),
-                             "heldout_rms": float(np.sqrt(second.heldout_mse)) if use_heldout else None,
-                             "z_behind": float(z)}
-                distinguishable = bool(z >= Z_DISTINCT)
+                step_runner_up = {"name": second.new.name, "location": second.new.location,
+                                  "parameters": second.new.parameters, "score": _score(second, use_heldout),
+                                  "heldout_rms": float(np.sqrt(second.heldout_mse)) if use_heldout else None,
+                                  "z_behind": float(z)}
+                steps[-1] |= {"runner_up": step_runner_up, "distinguishable": bool(z >= Z_DISTINCT)}
+                if step == 0:
+                    runner_up = step_runner_up
+                distinguishable = distinguishable and bool(z >= Z_DISTINCT)
             chosen.append(_simplest(best.new, best.sd))
             chosen_sd.append(best.sd)
             current = best
@@ -277,6 +288,10 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                 steps.append({"step": step + 2, "best": None, "significant": False,
                               "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
                 break
+        if len(chosen) > 1:
+            current, chosen, chosen_sd, joint = _refit_jointly(model, exotendons, base, chosen, chosen_sd, current,
+                                                               fit_trials, heldout_trials, outputs, use_heldout)
+            steps.append(joint)
         finished = True
     finally:
         ctx.residual = residual_backup
@@ -284,6 +299,22 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
                      {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma, noise.as_dict(),
                      [f for f in forms if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
+
+
+def _refit_jointly(model, exotendons, base, chosen, chosen_sd, current: Candidate, fit_trials, heldout_trials,
+                   outputs, use_heldout: bool):
+    """The named effects were fitted one after another, each with the ones before it fixed: refit all of
+    their parameters together, started from those values, and keep the joint fit where it scores better
+    (held-out error; BIC without held-out trials; the same parameters, so no penalty)."""
+    joint, sds = refine_jointly(model, exotendons, base, chosen, fit_trials, heldout_trials, outputs,
+                                max_nfev=JOINT_REFIT_NFEV)
+    kept = _score(joint, use_heldout) < _score(current, use_heldout)
+    record = {"step": "joint refit", "effects": [e.as_dict() for e in joint.effects[len(base):]], "kept": bool(kept),
+              "score_before": _score(current, use_heldout), "score_after": _score(joint, use_heldout)}
+    if not kept:
+        return current, chosen, chosen_sd, record
+    refitted = [_simplest(e, sd) for e, sd in zip(joint.effects[len(base):], sds)]
+    return joint, refitted, sds, record
 
 
 def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
@@ -310,7 +341,12 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     starts = []
     for form in forms:
         params = LIBRARY[form].params
-        start = {params[0].name: min(max(value[0], params[0].lo), params[0].hi)} if len(params) == 1 == len(value) else {}
+        if len(params) == 1 == len(value):          # one parameter each (mu and mu x wrap angle)
+            start = {params[0].name: value[0]}
+        else:                                       # the shared parameters, the others where the forms meet
+            start = {q.name: best.new.parameters[q.name] for q in params if q.name in best.new.parameters}
+            start |= LIBRARY[form].nested_start
+        start = {q.name: min(max(start[q.name], q.lo), q.hi) for q in params if q.name in start}
         starts.append(EffectInstance(form, best.new.location, start))
     others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
     ranked = sorted([best, *others], key=lambda c: _score(c, use_heldout))

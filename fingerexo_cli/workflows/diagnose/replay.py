@@ -2,13 +2,15 @@
 
 From the trial's first sample, at rest (measured angles, zero velocity, activations equal to the first
 excitations), each physics step applies the measured tensions along their exotendons' paths as
-generalised forces (Q = -J_t^T T, J_t the tendon Jacobian; the exotendon actuators themselves stay off)
-and the measured excitations to the muscles, both interpolated linearly between samples. The outputs
-are the joint angles at the sample times.
+generalised forces (Q = -J_t^T T, J_t the tendon Jacobian) and the measured excitations to the muscles,
+both interpolated linearly between samples. The outputs are the joint angles at the sample times. The
+tensions enter through the exotendons' own actuators, turned for the replay into force inputs
+(:func:`tensions_as_inputs`), so MuJoCo forms J_t^T T; a plan without per-step effects is then rolled
+out whole in C (``mujoco.rollout``), the others step by step.
 
 Effects (:mod:`fingerexo_cli.model.effects`) enter through a :class:`Plan`: its model (edited
 copy), per-step joint moments and damping, the exotendon force transmitted (slack, friction) and the
-sensors' offsets. The loop is NumPy on small arrays: ~20 us per 1 ms physics step.
+sensors' offsets. Per 1 ms physics step: ~10 us rolled out, ~15 us stepped from Python.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
-from fingerexo_cli.model.effects import MIN_SPEED_RAD_S, Plan
+from fingerexo_cli.model.effects import MIN_SPEED_RAD_S, Plan, lost_to_slack_N
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.index import named
 
@@ -54,11 +57,41 @@ def cables_as_measured(model: mujoco.MjModel, exotendons: list[str]):
         model.actuator_biastype[ids] = saved
 
 
+@contextlib.contextmanager
+def tensions_as_inputs(model: mujoco.MjModel, actuators: list[int]):
+    """The actuators ``actuators`` (tendon transmissions) as pure force inputs while a measured tension
+    is applied: force = -ctrl / gear (ctrl the tension, N; the cable pulls, shortening its tendon), no
+    activation lag (a first-order filter of time constant 1e-12 s evaluated early: its activation is
+    this step's ctrl exactly), no bias, no limits."""
+    ids = np.asarray(actuators, dtype=int)
+    fields = ("actuator_dyntype", "actuator_dynprm", "actuator_actearly", "actuator_gaintype", "actuator_gainprm",
+              "actuator_biastype", "actuator_ctrllimited", "actuator_actlimited", "actuator_forcelimited")
+    saved = {f: getattr(model, f)[ids].copy() for f in fields}
+    model.actuator_dyntype[ids] = int(mujoco.mjtDyn.mjDYN_FILTEREXACT)
+    model.actuator_dynprm[ids] = 0.0
+    model.actuator_dynprm[ids, 0] = 1e-12
+    model.actuator_actearly[ids] = 1
+    model.actuator_gaintype[ids] = int(mujoco.mjtGain.mjGAIN_FIXED)
+    model.actuator_gainprm[ids] = 0.0
+    model.actuator_gainprm[ids, 0] = -1.0 / model.actuator_gear[ids, 0]
+    model.actuator_biastype[ids] = int(mujoco.mjtBias.mjBIAS_NONE)
+    for f in ("actuator_ctrllimited", "actuator_actlimited", "actuator_forcelimited"):
+        getattr(model, f)[ids] = 0
+    try:
+        yield
+    finally:
+        for f, values in saved.items():
+            getattr(model, f)[ids] = values
+
+
 def replay_measured(model: mujoco.MjModel | Plan, trial: MeasuredTrial, exotendons: list[str],
            outputs: list[str] | None = None) -> Replay:
     """Simulate ``model`` (a nominal MjModel or a :class:`Plan` of effects on one) under ``trial``'s inputs."""
     plan = model if isinstance(model, Plan) else Plan(model=model, exotendons=list(exotendons))
-    with cables_as_measured(plan.model, exotendons), _restored_per_step_values(plan.model):
+    m = plan.model
+    names = set(named(m).actuator_names)
+    cables = [named(m).actuator(e) for e in dict.fromkeys(list(exotendons) + list(trial.tension_N)) if e in names]
+    with cables_as_measured(m, exotendons), tensions_as_inputs(m, cables), _restored_per_step_values(m):
         return _replay(plan, trial, exotendons, outputs)
 
 
@@ -80,11 +113,10 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     data = mujoco.MjData(m)
     joints = outputs or named(m).joint_names
     for joint, values in trial.angle_rad.items():
-        data.qpos[named(m).qpos(joint)] = values[0] - plan.sensor_offset_rad.get(joint, 0.0)
+        data.qpos[named(m).qpos(joint)] = plan.from_sensor(joint, values[0])
     names = list(trial.tension_N)
     tendon = np.array([named(m).tendon_of(e) for e in names], dtype=int)
-    actuator_names = set(named(m).actuator_names)
-    exo_ids = [named(m).actuator(e) for e in exotendons if e in actuator_names]
+    cable_ids = np.array([named(m).actuator(e) for e in names], dtype=int)
     muscle_ids = np.array([named(m).actuator(n) for n in trial.excitation], dtype=int)
     t0 = trial.time_s[0]
     dt = m.opt.timestep
@@ -94,8 +126,9 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     measured = np.array([trial.finger_tension_N.get(e, trial.tension_N[e]) for e in names])
     index = [plan.exotendons.index(e) if e in plan.exotendons and e not in trial.finger_tension_N else -1
              for e in names]
-    slack = np.array([plan.slack_N[i] if i >= 0 else 0.0 for i in index])
-    tension = np.maximum(np.array([np.interp(sim_t, trial.time_s, row) for row in measured]) - slack[:, None], 0.0).T
+    slack = np.array([[plan.slack_N[i], plan.slack_smooth_N[i]] if i >= 0 else [0.0, 0.0] for i in index]).reshape(-1, 2)
+    pulled = np.array([np.interp(sim_t, trial.time_s, row) for row in measured]).reshape(len(names), n_steps)
+    tension = (pulled - lost_to_slack_N(pulled, slack[:, :1], slack[:, 1:])).T
     mu = np.array([plan.tendon_mu[i] if i >= 0 else 0.0 for i in index])
     wrap = np.array([plan.tendon_wrap[i] if i >= 0 else 0.0 for i in index])
     rubbing = (mu > 0) | (wrap > 0)
@@ -107,30 +140,66 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
         act = m.actuator_actadr[muscle_ids]
         has = act >= 0
         data.act[act[has]] = excitation[0, has]
-    data.ctrl[exo_ids] = 0.0
+    ctrl = np.zeros((n_steps, m.nu))
+    ctrl[:, cable_ids] = tension
+    ctrl[:, muscle_ids] = excitation
+    data.ctrl[:] = 0.0
     mujoco.mj_forward(m, data)
 
+    qadr = np.array([named(m).qpos(j) for j in joints], dtype=int)
+    dofs = np.array([named(m).dof(j) for j in joints], dtype=int)
+    if plan.per_step:
+        sim_q, sim_v, sim_delivered = _stepped(plan, data, ctrl, tension, qadr, dofs, tendon, friction_tendons,
+                                               friction_cols, rub)
+    else:
+        sim_q, sim_v = _rolled_out(m, data, ctrl, qadr, dofs)
+        sim_delivered = tension
+    angles, velocities = {}, {}
+    finite = np.all(np.isfinite(sim_q))
+    for i, j in enumerate(joints):
+        q = np.interp(trial.time_s, sim_t, sim_q[:, i]) if finite else np.full(len(trial.time_s), np.nan)
+        angles[j] = plan.to_sensor(j, q)
+        velocities[j] = np.interp(trial.time_s, sim_t, sim_v[:, i]) if finite else np.full(len(trial.time_s), np.nan)
+    delivered = {e: np.interp(trial.time_s, sim_t, sim_delivered[:, i]) for i, e in enumerate(names)}
+    return Replay(trial.time_s.copy(), angles, velocities, delivered)
+
+
+def _rolled_out(m: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray, qadr: np.ndarray,
+                dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles and speeds at the start of every step, the whole trial in one ``mujoco.rollout`` call."""
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, data, state0, spec)
+    states, _ = rollout.rollout(m, data, state0[None], ctrl[None, :-1])
+    states = np.vstack([state0[None], states[0]])
+    q_at = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+    v_at = q_at + m.nq
+    return states[:, q_at + qadr], states[:, v_at + dofs]
+
+
+def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
+             dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
+             rub: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The replay step by step, for the plans whose effects act on the state each step."""
+    m = plan.model
+    n_steps = len(ctrl)
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
     st_dof = np.array(plan.st_dof, dtype=int)
-
-    jac = np.zeros((m.ntendon, m.nv))
-    columns = np.array([named(m).qpos(j) for j in joints], dtype=int)
-    vcolumns = np.array([named(m).dof(j) for j in joints], dtype=int)
-    sim_q = np.zeros((n_steps, len(joints)))
-    sim_v = np.zeros((n_steps, len(joints)))
-    sim_delivered = np.zeros((n_steps, len(names)))
+    sim_q = np.zeros((n_steps, len(qadr)))
+    sim_v = np.zeros((n_steps, len(dofs)))
+    sim_delivered = tension.copy()
+    qfrc = np.zeros(m.nv)
     friction_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
-    rownnz, rowadr, colind = m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind
     for k in range(n_steps):
         mujoco.mj_step1(m, data)
-        sim_q[k] = data.qpos[columns]
-        sim_v[k] = data.qvel[vcolumns]
-        mujoco.mju_sparse2dense(jac, data.ten_J, rownnz, rowadr, colind)
-        qfrc = -(tension[k] @ jac[tendon])
+        sim_q[k] = data.qpos[qadr]
+        sim_v[k] = data.qvel[dofs]
         if has_nl:
+            qfrc[:] = 0.0
             plan.add_passive_moments(data.qpos, qfrc)
+            data.qfrc_applied[:] = qfrc
         if has_pd:
             speed = np.maximum(np.abs(data.qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n
@@ -139,23 +208,13 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
         if has_friction:
             m.tendon_frictionloss[friction_tendons] = rub.tendon_friction_N(tension[k, friction_cols],
                                                                              data.ten_velocity[friction_tendons])
-        data.qfrc_applied[:] = qfrc
-        if muscle_ids.size:
-            data.ctrl[muscle_ids] = excitation[k]
+        data.ctrl[:] = ctrl[k]
         mujoco.mj_step2(m, data)
         # the friction constraint's force along a cable (+: lengthening) takes its share off the pull
-        sim_delivered[k] = tension[k]
         if has_friction and data.nefc:
             rows = np.nonzero(data.efc_type == friction_type)[0]
             for row in rows:
                 col = np.nonzero(tendon == data.efc_id[row])[0]
                 if col.size:
                     sim_delivered[k, col[0]] -= data.efc_force[row]
-    angles, velocities = {}, {}
-    finite = np.all(np.isfinite(sim_q))
-    for i, j in enumerate(joints):
-        q = np.interp(trial.time_s, sim_t, sim_q[:, i]) if finite else np.full(len(trial.time_s), np.nan)
-        angles[j] = q + plan.sensor_offset_rad.get(j, 0.0)
-        velocities[j] = np.interp(trial.time_s, sim_t, sim_v[:, i]) if finite else np.full(len(trial.time_s), np.nan)
-    delivered = {e: np.interp(trial.time_s, sim_t, sim_delivered[:, i]) for i, e in enumerate(names)}
-    return Replay(trial.time_s.copy(), angles, velocities, delivered)
+    return sim_q, sim_v, sim_delivered

@@ -53,6 +53,7 @@ class ScreenContext:
     tendon_jac: np.ndarray = None   # (samples, n_exo, nv)
     residual: np.ndarray = None     # (samples, nv)
     weight: np.ndarray = None       # (samples, nv): 1/(dF/dq) where used, 0 where left out
+    nominal_force: np.ndarray = None    # (samples, nv): F of the nominal model (the residual before any effect)
     _cache: dict = field(default_factory=dict)
 
     def _forces(self, model: mujoco.MjModel, qpos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -85,6 +86,7 @@ class ScreenContext:
 
     def prepare(self) -> "ScreenContext":
         self.residual, self.tendon_jac = self._forces(self.model)
+        self.nominal_force = self.residual
         m = self.model
         diag = np.zeros_like(self.residual)
         for j in range(m.njnt):
@@ -119,8 +121,12 @@ class ScreenContext:
             b = heavy.body(body).id
             heavy.body_mass[b] *= 2.0
             heavy.body_inertia[b] *= 2.0
-            self._cache[key] = -(self._forces(heavy)[0] - self.residual)
+            self._cache[key] = self.force_change(heavy)
         return self._cache[key]
+
+    def force_change(self, edited: mujoco.MjModel) -> np.ndarray:
+        """tau_eff of an edit of the model (same sizes): the nominal F less the edited model's F."""
+        return self.nominal_force - self._forces(edited)[0]
 
     def muscle_passive(self, muscle: str) -> np.ndarray:
         """Q_p: the generalised force of a muscle's passive force, per sample."""
@@ -128,7 +134,7 @@ class ScreenContext:
         if key not in self._cache:
             stronger = copy.copy(self.model)
             stronger.actuator_biasprm[named(stronger).actuator(muscle), 7] *= 2.0
-            self._cache[key] = self.residual - self._forces(stronger)[0]   # F falls by the extra passive force
+            self._cache[key] = self.force_change(stronger)       # F falls by the extra passive force
         return self._cache[key]
 
 
