@@ -24,7 +24,8 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 * (e) inputs: Coulomb friction or viscous damping at DIP beside the large passive stiffness at PIP, 0.4
   deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
-    python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d] [--pairs N]
+    python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
+                                        [--first-pair K]
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def _right(r: dict, expect: str = "named") -> bool:
 
 
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
-                    effects: list[str] | None = None) -> dict[str, list[dict]]:
+                    effects: list[str] | None = None, first_pair: int = 0) -> dict[str, list[dict]]:
     """Blocks (a)-(d) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
     these effects in blocks (a) and (c))."""
     by_name = {c.name: c for c in CASES}
@@ -87,7 +88,7 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
         screened = [c for c in CASES if c.name not in SECOND_FORMS]
         pairs = [(x, y) for i, x in enumerate(screened) for y in screened[i + 1:] if x.location != y.location]
         out["b"] = []
-        for x, y in pairs[:n_pairs]:
+        for x, y in pairs[first_pair:None if n_pairs is None else first_pair + n_pairs]:
             r = run_matrix_case(model, exo, [x.instance("large"), y.instance("large")], 0.2)
             out["b"].append(r | {"case": f"{x.name}@{x.location} + {y.name}@{y.location}", "right": _right(r)})
             bar.advance(task)
@@ -151,13 +152,15 @@ def main() -> None:
     parser.add_argument("--noise", nargs="*", type=float, default=None, help="noise levels, deg (default 0.2 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
     parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d, e (module docstring)")
-    parser.add_argument("--pairs", type=int, default=None, help="block (b): the first N pairs")
+    parser.add_argument("--pairs", type=int, default=None, help="block (b): N pairs (all by default)")
+    parser.add_argument("--first-pair", type=int, default=0, help="block (b): start at this pair (0-based)")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
         console, model = Console(), rig_model()
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
-            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects)
+            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
+                                     args.first_pair)
         block_tables(console, blocks)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         path = args.out.with_name(args.out.stem + "_blocks.json")

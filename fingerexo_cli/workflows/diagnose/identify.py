@@ -329,11 +329,13 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
                  use_heldout: bool, noise: NoiseModel) -> tuple[Candidate, dict | None]:
     """Model selection between the functional forms of the best candidate's effect (tendon friction:
     linear or capstan): every other form is fitted at the same location (started from the best's
-    parameter where the forms have one each), and the one with the lower held-out error (BIC without
-    held-out trials) is kept, or, among the forms within Z_DISTINCT noise SDs of it, the one with the
-    fewest parameters (the data cannot tell them apart: ``distinguishable`` false). The evidence: each
-    form's score and held-out RMS, and how many noise SDs the other forms are behind (``z_behind``; < 0:
-    the kept, simpler form is that far behind the best-scoring one)."""
+    parameter where the forms have one each, else from the shared parameters and the point where the
+    form is its family's screened one), and, from the form with the fewest parameters up, a form with
+    more parameters is kept only where it lowers the held-out error (BIC without held-out trials) as an
+    effect must to be named (:func:`_significant`: by MIN_GAIN and Z_SIGNIFICANT noise SDs), one with as
+    many where it scores better. ``distinguishable`` is false where the runner-up form is within
+    Z_DISTINCT noise SDs. The evidence: each form's score and held-out RMS, and how many noise SDs the
+    runner-up is behind (``z_behind``; < 0: the kept, simpler form is that far behind the best-scoring one)."""
     forms = [f for f in forms_of(best.new.name) if f != best.new.name]
     if not forms:
         return best, None
@@ -354,9 +356,16 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     def behind(c: Candidate, lead: Candidate) -> float:
         return paired_z(c.heldout_r, lead.heldout_r, noise) if use_heldout else (c.bic - lead.bic) / 2.0
 
-    # among the forms the data cannot tell from the best, the simplest (fewest parameters) is kept
-    within = [c for c in ranked if c is ranked[0] or behind(c, ranked[0]) < Z_DISTINCT]
-    winner = min(within, key=lambda c: (len(LIBRARY[c.new.name].params), _score(c, use_heldout)))
+    def n_params(c: Candidate) -> int:
+        return len(LIBRARY[c.new.name].params)
+
+    # from the simplest form up: a form with more parameters must beat the kept one as an effect must
+    # beat the model without it (_significant), one with as many must score better
+    winner, *richer = sorted(ranked, key=lambda c: (n_params(c), _score(c, use_heldout)))
+    for c in richer:
+        if (_significant(winner, c, use_heldout, noise) if n_params(c) > n_params(winner)
+                else _score(c, use_heldout) < _score(winner, use_heldout)):
+            winner = c
     second = next(c for c in ranked if c is not winner)
     z = behind(second, winner) if winner is ranked[0] else -behind(winner, ranked[0])
     evidence = [{"form": c.new.name, "parameters": c.new.parameters, "score": _score(c, use_heldout), "bic": c.bic,

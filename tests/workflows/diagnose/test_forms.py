@@ -83,4 +83,14 @@ def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_
     assert {(e.name, e.location) for e in d.effects} == {("coulomb_friction", "mcp"), ("nonlinear_passive_stiffness", "pip")}
     friction = next(e for e in d.effects if e.name == "coulomb_friction")
     assert friction.parameters["f_Nm"] == pytest.approx(1.5e-3, rel=0.1)
+    # each named effect has its own runner-up; distinguishable only if every step's choice is
+    named_steps = [s for s in d.steps if s.get("significant")]
+    assert len(named_steps) == 2 and all("runner_up" in s for s in named_steps)
+    assert d.distinguishable == all(s["distinguishable"] for s in named_steps)
+    friction_step = next(s for s in named_steps if s["best"]["name"] == "coulomb_friction")
+    assert friction_step["runner_up"]["z_behind"] > 0
+    # the two were refitted together at the end, and kept only where that scored better
+    [joint] = [s for s in d.steps if s["step"] == "joint refit"]
+    assert joint["kept"] == (joint["score_after"] < joint["score_before"])
+    assert d.final.heldout_mse <= min(s["score_after"] for s in named_steps)
 
