@@ -81,7 +81,7 @@ def main() -> None:
             else:
                 diffs.append(d_old)
         rolled = not plan.per_step
-        ratios.append((rolled, t_step / t_pkg, t_old / t_pkg if t_old else None))
+        ratios.append((rolled, t_step / t_pkg, t_old / t_pkg if t_old and not old_note else None))
         table.add_row(case.name if case else "nominal", "rollout" if rolled else "stepped", f"{1e3 * t_pkg:.0f}",
                       f"{1e3 * t_step:.0f}", f"{t_step / t_pkg:.2f}", f"{1e3 * t_old:.0f}" if t_old else "-",
                       f"{t_old / t_pkg:.2f}" if t_old else "-", f"{max(diffs):.1e}{old_note}")
@@ -90,7 +90,7 @@ def main() -> None:
     rolled = [r for r in ratios if r[0]]
     console.print(f"rolled-out plans ({len(rolled)} of {len(ratios)}): stepped / rollout, median "
                   f"{np.median([r[1] for r in rolled]):.2f}x"
-                  + (f"; old / package, median {np.median([r[2] for r in ratios]):.2f}x over all plans" if old else ""))
+                  + (f"; old / package, median {np.median([r[2] for r in ratios if r[2]]):.2f}x over the plans both know" if old else ""))
 
 
 if __name__ == "__main__":
