@@ -255,7 +255,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                               "screen_reduction": s.reduction, "score": None, "bic": None, "heldout_rms": None,
                               "parameters": s.parameters})
             refined.sort(key=lambda c: _score(c, use_heldout))
-            for k in range(min(FORM_CANDIDATES, len(refined))):     # the best two effects, each in its best form
+            for k in range(min(FORM_CANDIDATES, len(refined))):     # the best FORM_CANDIDATES, each in its best form
                 chosen_form, selection = _select_form(pool, model, exotendons, base + chosen, refined[k], fit_trials,
                                                       heldout_trials, outputs, use_heldout, noise)
                 if selection:
