@@ -330,10 +330,10 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     """Model selection between the functional forms of the best candidate's effect (tendon friction:
     linear or capstan): every other form is fitted at the same location (started from the best's
     parameter where the forms have one each, else from the shared parameters and the point where the
-    form is its family's screened one), and, from the form with the fewest parameters up, a form with
-    more parameters is kept only where it lowers the held-out error (BIC without held-out trials) as an
-    effect must to be named (:func:`_significant`: by MIN_GAIN and Z_SIGNIFICANT noise SDs), one with as
-    many where it scores better. ``distinguishable`` is false where the runner-up form is within
+    form is its family's screened one; such a form is also fitted from its typical values, and the better
+    of the two fits kept), and, from the form with the fewest parameters up, a form with more parameters
+    is kept only where it lowers the held-out error significantly (:func:`_form_significant`), one with
+    as many where it scores better. ``distinguishable`` is false where the runner-up form is within
     Z_DISTINCT noise SDs. The evidence: each form's score and held-out RMS, and how many noise SDs the
     runner-up is behind (``z_behind``; < 0: the kept, simpler form is that far behind the best-scoring one)."""
     forms = [f for f in forms_of(best.new.name) if f != best.new.name]
@@ -342,6 +342,8 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     value = list(best.new.parameters.values())
     starts = []
     for form in forms:
+        if LIBRARY[form].nested_start:        # a second start at the form's typical values (the fits may stall)
+            starts.append(EffectInstance(form, best.new.location, {}))
         params = LIBRARY[form].params
         if len(params) == 1 == len(value):          # one parameter each (mu and mu x wrap angle)
             start = {params[0].name: value[0]}
@@ -351,7 +353,10 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
         start = {q.name: min(max(start[q.name], q.lo), q.hi) for q in params if q.name in start}
         starts.append(EffectInstance(form, best.new.location, start))
     others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
-    ranked = sorted([best, *others], key=lambda c: _score(c, use_heldout))
+    fits = {}
+    for c in sorted(others, key=lambda c: _score(c, use_heldout)):    # each form's best start
+        fits.setdefault(c.new.name, c)
+    ranked = sorted([best, *fits.values()], key=lambda c: _score(c, use_heldout))
 
     def behind(c: Candidate, lead: Candidate) -> float:
         return paired_z(c.heldout_r, lead.heldout_r, noise) if use_heldout else (c.bic - lead.bic) / 2.0
@@ -363,7 +368,7 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     # beat the model without it (_significant), one with as many must score better
     winner, *richer = sorted(ranked, key=lambda c: (n_params(c), _score(c, use_heldout)))
     for c in richer:
-        if (_significant(winner, c, use_heldout, noise) if n_params(c) > n_params(winner)
+        if (_form_significant(winner, c, use_heldout, noise) if n_params(c) > n_params(winner)
                 else _score(c, use_heldout) < _score(winner, use_heldout)):
             winner = c
     second = next(c for c in ranked if c is not winner)
@@ -373,6 +378,18 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     return winner, {"family": family_of(best.new.name), "location": best.new.location, "chosen": winner.new.name,
                     "forms": evidence, "z_behind": float(z), "distinguishable": bool(z >= Z_DISTINCT),
                     "judged_on": "held-out error" if use_heldout else "BIC"}
+
+
+def _form_significant(simple: Candidate, rich: Candidate, use_heldout: bool, noise: NoiseModel) -> bool:
+    """A form with more parameters earns them: its held-out gain over the simpler form is more than
+    Z_SIGNIFICANT noise SDs and more than MIN_GAIN of what the simpler form leaves above the noise floor
+    (mse - sigma^2; an effect's own test compares with the whole mse, which at 1 deg of noise is mostly
+    noise). Without held-out trials: BIC, as for an effect."""
+    if not use_heldout:
+        return _significant(simple, rich, use_heldout, noise)
+    gain = simple.heldout_mse - rich.heldout_mse
+    excess = max(simple.heldout_mse - noise.sd**2, 0.0)
+    return bool(gain > MIN_GAIN * excess and paired_z(simple.heldout_r, rich.heldout_r, noise) > Z_SIGNIFICANT)
 
 
 def _distinct_top(screened: list[ScreenResult], n: int) -> list[ScreenResult]:
