@@ -212,9 +212,14 @@ class Effect(ABC):
         """A part of tau_eff that does not scale with the linear parameters (n_samples, nv)."""
         return None
 
+    tau_by_edit = False       # True: tau is the inverse-dynamics force of the edited model (no regressors)
+
     def tau(self, ctx, location: str, p: dict[str, float]) -> np.ndarray:
         """tau_eff (n_samples, nv) at parameters ``p``: the regressors times the linear parameters, plus
-        the offset (what a named effect takes off the inverse-dynamics residual)."""
+        the offset (what a named effect takes off the inverse-dynamics residual); for an effect that is
+        an edit of the model (``tau_by_edit``), the nominal F less the edited model's F."""
+        if self.tau_by_edit:
+            return ctx.force_change(make_plan(ctx.model, ctx.exotendons, [EffectInstance(self.name, location, p)]).model)
         shape = {q.name: p[q.name] for q in self.params if q.shape}
         phi = self.regressors(ctx, location, shape)
         off = self.offset(ctx, location, shape)
@@ -713,6 +718,7 @@ class SegmentMassCom(Effect):
     params = (Param("scale", "-", 0.2, 10.0, 1.5), Param("com_shift_m", "m", -0.01, 0.01, 0.002))
     screened = False
     nested_start = {"com_shift_m": 0.0}
+    tau_by_edit = True
 
     def install(self, plan, location, p):
         m = plan.model
@@ -720,9 +726,6 @@ class SegmentMassCom(Effect):
         m.body_mass[b] *= p["scale"]
         m.body_inertia[b] *= p["scale"]
         m.body_ipos[b] += p["com_shift_m"] * _com_direction(m, b)
-
-    def tau(self, ctx, location, p):
-        return ctx.force_change(make_plan(ctx.model, ctx.exotendons, [EffectInstance(self.name, location, p)]).model)
 
     def curve(self, p, grid, model, location):
         r = float(np.linalg.norm(model.body_ipos[model.body(location).id]))
@@ -825,15 +828,13 @@ class PassiveMuscleShift(Effect):
     params = (Param("scale", "-", 0.0, 10.0, 2.0), Param("shift", "L_opt", -0.3, 0.3, 0.05))
     screened = False
     nested_start = {"shift": 0.0}
+    tau_by_edit = True
 
     def install(self, plan, location, p):
         m = plan.model
         a = named(m).actuator(location)
         m.actuator_biasprm[a, 7] *= p["scale"]
         m.actuator_biasprm[a, 0:2] += p["shift"]
-
-    def tau(self, ctx, location, p):
-        return ctx.force_change(make_plan(ctx.model, ctx.exotendons, [EffectInstance(self.name, location, p)]).model)
 
     def curve(self, p, grid, model, location):
         prm = model.actuator_biasprm[named(model).actuator(location)]

@@ -17,6 +17,10 @@
    is true only when every step's choice is told from its runner-up.
 5. Joint refit: with two or more effects named, all their parameters are refitted together (each was
    fitted with the ones before it fixed) and the joint fit is kept where it scores better.
+6. Alternative path: where the greedy path leaves some channel's held-out error above
+   EXPLAINED_FACTOR x the noise (the verdict would be ``partial``), its first choice may be a proxy for
+   two effects: the path that starts from step 1's runner-up (ALTERNATIVE_PATHS of them, each
+   significant on its own) is run to its end, and the path with the lower held-out error is kept.
 
 Parameter uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, inflated by N/N_eff
 for the residuals' autocorrelation.
@@ -47,6 +51,8 @@ FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
 MAX_EFFECTS = 2
 FORM_CANDIDATES = 1          # the best refined candidates whose other functional forms are fitted too
 JOINT_REFIT_NFEV = 15        # the joint refit of the named effects starts near its optimum
+ALTERNATIVE_PATHS = 1        # step 1's runners-up tried as the first effect when the greedy path leaves a gap
+EXPLAINED_FACTOR = 1.5       # a channel is explained when its held-out gap is within this x the noise floor
 
 
 @dataclass
@@ -225,80 +231,153 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     sigma = noise.sd
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
                         _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
-    chosen, chosen_sd, current = [], [], nominal
-    table, steps, forms = [], [], []
-    runner_up, distinguishable = None, True
+    setting = _Setting(model, exotendons, base, ctx, fit_trials, heldout_trials, outputs, use_heldout, noise,
+                       load_cells, effects, n_refine, progress)
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
     finished = False
     try:
         if _at_noise_floor(nominal, use_heldout, sigma):    # nothing above the noise to explain: no effect can gain
-            steps.append({"step": 1, "best": None, "significant": False,
-                          "reason": "the nominal model is at the sensor-noise floor: no effect can gain MIN_GAIN"})
-            max_effects = 0
-        for step in range(max_effects):
-            screened = [s for s in screen(ctx, effects)
-                        if (s.name, s.location) not in {(c.name, c.location) for c in chosen}
-                        and not (s.name in TRANSMISSION_EFFECTS and s.location in load_cells)]
-            top = _distinct_top(screened, n_refine)
-            jobs = [(model, exotendons, base + chosen, s.instance(), fit_trials, heldout_trials, outputs) for s in top]
-            refined = pool.map(_refine_job, jobs)
-            if progress:
-                progress(step, len(refined))
-            for s, c in zip(top, refined):
-                table.append({"name": c.new.name, "location": c.new.location, "step": step + 1,
-                              "screen_reduction": s.reduction, "score": _score(c, use_heldout), "bic": c.bic,
-                              "heldout_rms": float(np.sqrt(c.heldout_mse)) if use_heldout else None,
-                              "parameters": c.new.parameters})
-            for s in screened[len(top):]:
-                table.append({"name": s.name, "location": s.location, "step": step + 1,
-                              "screen_reduction": s.reduction, "score": None, "bic": None, "heldout_rms": None,
-                              "parameters": s.parameters})
-            refined.sort(key=lambda c: _score(c, use_heldout))
-            for k in range(min(FORM_CANDIDATES, len(refined))):     # the best FORM_CANDIDATES, each in its best form
-                chosen_form, selection = _select_form(pool, model, exotendons, base + chosen, refined[k], fit_trials,
-                                                      heldout_trials, outputs, use_heldout, noise)
-                if selection:
-                    forms.append(selection)
-                    refined[k] = chosen_form
-            refined.sort(key=lambda c: _score(c, use_heldout))
-            best = refined[0]
-            significant = _significant(current, best, use_heldout, noise)
-            steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
-                          "score_before": _score(current, use_heldout), "score_after": _score(best, use_heldout)})
-            if not significant:
-                break
-            if len(refined) > 1:
-                second = refined[1]
-                z = (paired_z(second.heldout_r, best.heldout_r, noise) if use_heldout
-                     else (second.bic - best.bic) / 2.0)
-                step_runner_up = {"name": second.new.name, "location": second.new.location,
-                                  "parameters": second.new.parameters, "score": _score(second, use_heldout),
-                                  "heldout_rms": float(np.sqrt(second.heldout_mse)) if use_heldout else None,
-                                  "z_behind": float(z)}
-                steps[-1] |= {"runner_up": step_runner_up, "distinguishable": bool(z >= Z_DISTINCT)}
-                if step == 0:
-                    runner_up = step_runner_up
-                distinguishable = distinguishable and bool(z >= Z_DISTINCT)
-            chosen.append(_simplest(best.new, best.sd))
-            chosen_sd.append(best.sd)
-            current = best
-            ctx.residual = ctx.residual - _tau_of(ctx, best.new)
-            if _at_noise_floor(current, use_heldout, sigma):
-                steps.append({"step": step + 2, "best": None, "significant": False,
-                              "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
-                break
-        if len(chosen) > 1:
-            current, chosen, chosen_sd, joint = _refit_jointly(model, exotendons, base, chosen, chosen_sd, current,
-                                                               fit_trials, heldout_trials, outputs, use_heldout)
-            steps.append(joint)
+            path = _Path([], [], nominal, [{"step": 1, "best": None, "significant": False, "reason":
+                          "the nominal model is at the sensor-noise floor: no effect can gain MIN_GAIN"}], [], [])
+        else:
+            path = _greedy(pool, setting, nominal, max_effects)
+            # a greedy path that leaves the data unexplained may have taken a proxy first: the path
+            # through step 1's runner-up is tried, and the one with the lower held-out error kept
+            alternatives = [c for c in path.first_refined[1:1 + ALTERNATIVE_PATHS]
+                            if _significant(nominal, c, use_heldout, noise)]
+            if max_effects > 1 and not _explained(path.current, sigma, use_heldout) and alternatives:
+                tried = [{"first": path.chosen[0].as_dict() if path.chosen else None, "score": _score(path.current, use_heldout)}]
+                for alternative in alternatives:
+                    ctx.residual = residual_backup
+                    other = _greedy(pool, setting, nominal, max_effects, first=alternative)
+                    tried.append({"first": alternative.new.as_dict(), "score": _score(other.current, use_heldout)})
+                    if _score(other.current, use_heldout) < _score(path.current, use_heldout):
+                        path = other
+                path.steps.append({"step": "alternative paths", "tried": tried,
+                                   "kept": path.chosen[0].as_dict() if path.chosen else None})
         finished = True
     finally:
         ctx.residual = residual_backup
         pool.close() if finished else pool.kill()
-    return Diagnosis(outputs, chosen, chosen_sd, nominal, current, table, runner_up, distinguishable, steps,
-                     {"screen": t_screen, "total": time.perf_counter() - t_start}, sigma, noise.as_dict(),
-                     [f for f in forms if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
+    chosen = path.chosen
+    return Diagnosis(outputs, chosen, path.chosen_sd, nominal, path.current, path.table, path.runner_up,
+                     path.distinguishable, path.steps, {"screen": t_screen, "total": time.perf_counter() - t_start},
+                     sigma, noise.as_dict(),
+                     [f for f in path.forms if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
+
+
+@dataclass
+class _Setting:
+    """What every step of a diagnosis shares."""
+    model: mujoco.MjModel
+    exotendons: list[str]
+    base: list[EffectInstance]
+    ctx: ScreenContext
+    fit_trials: list[MeasuredTrial]
+    heldout_trials: list[MeasuredTrial]
+    outputs: list[str]
+    use_heldout: bool
+    noise: NoiseModel
+    load_cells: set[str]
+    effects: list[str] | None
+    n_refine: int
+    progress: object = None
+
+
+@dataclass
+class _Path:
+    """One sequence of named effects: the effects, their SDs, the best candidate (all of them fitted),
+    the steps' records, the candidates table, the form selections and step 1's refined candidates."""
+    chosen: list[EffectInstance]
+    chosen_sd: list[dict[str, float]]
+    current: Candidate
+    steps: list[dict]
+    table: list[dict]
+    forms: list[dict]
+    runner_up: dict | None = None
+    distinguishable: bool = True
+    first_refined: list[Candidate] = field(default_factory=list)
+
+
+def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, first: Candidate | None = None) -> _Path:
+    """Steps 1.. of the module docstring from the nominal model: screen, refine, choose the form, add the
+    best effect while it is significant; then the joint refit. ``first``: step 1's effect is given (an
+    alternative path), its form chosen as in any step."""
+    ctx, use_heldout, noise = st.ctx, st.use_heldout, st.noise
+    path = _Path([], [], nominal, [], [], [])
+    for step in range(max_effects):
+        if step == 0 and first is not None:
+            refined, top = [first], []
+        else:
+            screened = [s for s in screen(ctx, st.effects)
+                        if (s.name, s.location) not in {(c.name, c.location) for c in path.chosen}
+                        and not (s.name in TRANSMISSION_EFFECTS and s.location in st.load_cells)]
+            top = _distinct_top(screened, st.n_refine)
+            jobs = [(st.model, st.exotendons, st.base + path.chosen, s.instance(), st.fit_trials, st.heldout_trials,
+                     st.outputs) for s in top]
+            refined = pool.map(_refine_job, jobs)
+            if st.progress:
+                st.progress(step, len(refined))
+            for s, c in zip(top, refined):
+                path.table.append({"name": c.new.name, "location": c.new.location, "step": step + 1,
+                                   "screen_reduction": s.reduction, "score": _score(c, use_heldout), "bic": c.bic,
+                                   "heldout_rms": float(np.sqrt(c.heldout_mse)) if use_heldout else None,
+                                   "parameters": c.new.parameters})
+            for s in screened[len(top):]:
+                path.table.append({"name": s.name, "location": s.location, "step": step + 1,
+                                   "screen_reduction": s.reduction, "score": None, "bic": None, "heldout_rms": None,
+                                   "parameters": s.parameters})
+        refined.sort(key=lambda c: _score(c, use_heldout))
+        for k in range(min(FORM_CANDIDATES, len(refined))):     # the best FORM_CANDIDATES, each in its best form
+            chosen_form, selection = _select_form(pool, st.model, st.exotendons, st.base + path.chosen, refined[k],
+                                                  st.fit_trials, st.heldout_trials, st.outputs, use_heldout, noise)
+            if selection:
+                path.forms.append(selection)
+                refined[k] = chosen_form
+        refined.sort(key=lambda c: _score(c, use_heldout))
+        if step == 0:
+            path.first_refined = list(refined)
+        best = refined[0]
+        significant = _significant(path.current, best, use_heldout, noise)
+        path.steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
+                           "score_before": _score(path.current, use_heldout), "score_after": _score(best, use_heldout)}
+                          | ({"given": True} if step == 0 and first is not None else {}))
+        if not significant:
+            break
+        if len(refined) > 1:
+            second = refined[1]
+            z = (paired_z(second.heldout_r, best.heldout_r, noise) if use_heldout
+                 else (second.bic - best.bic) / 2.0)
+            step_runner_up = {"name": second.new.name, "location": second.new.location,
+                              "parameters": second.new.parameters, "score": _score(second, use_heldout),
+                              "heldout_rms": float(np.sqrt(second.heldout_mse)) if use_heldout else None,
+                              "z_behind": float(z)}
+            path.steps[-1] |= {"runner_up": step_runner_up, "distinguishable": bool(z >= Z_DISTINCT)}
+            if step == 0:
+                path.runner_up = step_runner_up
+            path.distinguishable = path.distinguishable and bool(z >= Z_DISTINCT)
+        path.chosen.append(_simplest(best.new, best.sd))
+        path.chosen_sd.append(best.sd)
+        path.current = best
+        ctx.residual = ctx.residual - _tau_of(ctx, best.new)
+        if _at_noise_floor(path.current, use_heldout, noise.sd):
+            path.steps.append({"step": step + 2, "best": None, "significant": False,
+                               "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
+            break
+    if len(path.chosen) > 1:
+        path.current, path.chosen, path.chosen_sd, joint = _refit_jointly(
+            st.model, st.exotendons, st.base, path.chosen, path.chosen_sd, path.current, st.fit_trials,
+            st.heldout_trials, st.outputs, use_heldout)
+        path.steps.append(joint)
+    return path
+
+
+def _explained(c: Candidate, sigma: float, use_heldout: bool) -> bool:
+    """Every channel's held-out RMS within EXPLAINED_FACTOR x the noise SD (the report's ``explained``)."""
+    if not use_heldout or not c.heldout_rms:
+        return True
+    return max(c.heldout_rms.values()) <= EXPLAINED_FACTOR * sigma
 
 
 def _refit_jointly(model, exotendons, base, chosen, chosen_sd, current: Candidate, fit_trials, heldout_trials,

@@ -27,11 +27,10 @@ from fingerexo_cli.model.build import load_model  # noqa: E402
 from fingerexo_cli.model.effects import make_plan  # noqa: E402
 from fingerexo_cli.workflows.diagnose.transmission import fit_transmission  # noqa: E402
 from fingerexo_cli.names import EXOTENDONS  # noqa: E402
-from fingerexo_cli.workflows.diagnose.identify import Diagnosis, diagnose  # noqa: E402
+from fingerexo_cli.workflows.diagnose.identify import EXPLAINED_FACTOR, Diagnosis, diagnose  # noqa: E402
 from fingerexo_cli.workflows.diagnose.replay import replay_measured  # noqa: E402
 from fingerexo_cli.workflows.diagnose.where import where  # noqa: E402
 
-EXPLAINED_FACTOR = 1.5     # a channel is explained when its held-out gap is within this x the noise floor
 from fingerexo_cli.model.index import named
 
 
