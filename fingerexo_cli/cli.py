@@ -252,6 +252,11 @@ def diagnose(model: Path = typer.Option(DEFAULT_MODEL, "--model", help="MJCF mod
         verdict = "distinguishable" if s["distinguishable"] else "NOT distinguishable within the noise"
         label = "runner-up" if len(named_steps) == 1 else f"runner-up to {s['best']['name']} at {s['best']['location']}"
         table.add_row(label, f"{r['name']} at {r['location']}: {r['z_behind']:.1f} noise SDs behind ({verdict})")
+    for s in report["steps"]:
+        if s["step"] == "swap" and s["kept"]:
+            r, new = s["replaced"], s["tried"][0]["effect"]
+            table.add_row("swapped", f"{r['name']} at {r['location']} (named while another effect was missing) "
+                          f"-> {new['name']} at {new['location']}")
     table.add_row("gap before -> after", f"{np.rad2deg(report['gap_before']):.3f} -> {np.rad2deg(report['gap_after']):.3f} deg RMS")
     table.add_row("verdict", f"{report['verdict']}: {report['verdict_reason']}")
     table.add_row("run time", f"{report['timing_s']['total_with_io']:.1f} s")

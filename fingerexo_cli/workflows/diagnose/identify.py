@@ -16,7 +16,10 @@
    step reports its runner-up and whether the data tell it from the step's choice; ``distinguishable``
    is true only when every step's choice is told from its runner-up.
 5. Joint refit: with two or more effects named, all their parameters are refitted together (each was
-   fitted with the ones before it fixed) and the joint fit is kept where it scores better.
+   fitted with the ones before it fixed) and the joint fit is kept where it scores better; then each
+   effect's functional form is chosen again with the others in the model (:func:`_reselect_forms`).
+   Where the data are still unexplained, each named effect may be swapped for one screened with the
+   others' forces removed (:func:`_swap_effects`).
 6. Alternative path: where the greedy path leaves some channel's held-out error above
    EXPLAINED_FACTOR x the noise (the verdict would be ``partial``), its first choice may be a proxy for
    two effects: the path that starts from step 1's runner-up (ALTERNATIVE_PATHS of them, each
@@ -52,6 +55,7 @@ MAX_EFFECTS = 2
 FORM_CANDIDATES = 1          # the best refined candidates whose other functional forms are fitted too
 JOINT_REFIT_NFEV = 15        # the joint refit of the named effects starts near its optimum
 ALTERNATIVE_PATHS = 1        # step 1's runners-up tried as the first effect when the greedy path leaves a gap
+SWAP_CANDIDATES = 2          # re-screened effects tried in place of each named one when the path leaves a gap
 EXPLAINED_FACTOR = 1.5       # a channel is explained when its held-out gap is within this x the noise floor
 
 
@@ -177,6 +181,10 @@ def _refine_job(args):
     return refine(*args)
 
 
+def _refine_jointly_job(args):
+    return refine_jointly(*args)
+
+
 @dataclass
 class Diagnosis:
     outputs: list[str]
@@ -232,7 +240,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
                         _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
     setting = _Setting(model, exotendons, base, ctx, fit_trials, heldout_trials, outputs, use_heldout, noise,
-                       load_cells, effects, n_refine, progress)
+                       load_cells, effects, n_refine, progress, t_start)
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
     finished = False
@@ -254,7 +262,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                     tried.append({"first": alternative.new.as_dict(), "score": _score(other.current, use_heldout)})
                     if _score(other.current, use_heldout) < _score(path.current, use_heldout):
                         path = other
-                path.steps.append({"step": "alternative paths", "tried": tried,
+                setting.record(path, {"step": "alternative paths", "tried": tried,
                                    "kept": path.chosen[0].as_dict() if path.chosen else None})
         finished = True
     finally:
@@ -283,6 +291,11 @@ class _Setting:
     effects: list[str] | None
     n_refine: int
     progress: object = None
+    t_start: float = field(default_factory=time.perf_counter)
+
+    def record(self, path: "_Path", step: dict) -> None:
+        """Append a step's record, with the seconds since the diagnosis began."""
+        path.steps.append(step | {"elapsed_s": time.perf_counter() - self.t_start})
 
 
 @dataclass
@@ -305,14 +318,13 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
     best effect while it is significant; then the joint refit. ``first``: step 1's effect is given (an
     alternative path), its form chosen as in any step."""
     ctx, use_heldout, noise = st.ctx, st.use_heldout, st.noise
+    start_residual = ctx.residual
     path = _Path([], [], nominal, [], [], [])
     for step in range(max_effects):
         if step == 0 and first is not None:
             refined, top = [first], []
         else:
-            screened = [s for s in screen(ctx, st.effects)
-                        if (s.name, s.location) not in {(c.name, c.location) for c in path.chosen}
-                        and not (s.name in TRANSMISSION_EFFECTS and s.location in st.load_cells)]
+            screened = _screened(st, path.chosen)
             top = _distinct_top(screened, st.n_refine)
             jobs = [(st.model, st.exotendons, st.base + path.chosen, s.instance(), st.fit_trials, st.heldout_trials,
                      st.outputs) for s in top]
@@ -340,7 +352,7 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
             path.first_refined = list(refined)
         best = refined[0]
         significant = _significant(path.current, best, use_heldout, noise)
-        path.steps.append({"step": step + 1, "best": best.new.as_dict(), "significant": significant,
+        st.record(path, {"step": step + 1, "best": best.new.as_dict(), "significant": significant,
                            "score_before": _score(path.current, use_heldout), "score_after": _score(best, use_heldout)}
                           | ({"given": True} if step == 0 and first is not None else {}))
         if not significant:
@@ -362,15 +374,104 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
         path.current = best
         ctx.residual = ctx.residual - _tau_of(ctx, best.new)
         if _at_noise_floor(path.current, use_heldout, noise.sd):
-            path.steps.append({"step": step + 2, "best": None, "significant": False,
+            st.record(path, {"step": step + 2, "best": None, "significant": False,
                                "reason": "the remaining gap is at the sensor-noise floor: no effect can gain MIN_GAIN"})
             break
     if len(path.chosen) > 1:
         path.current, path.chosen, path.chosen_sd, joint = _refit_jointly(
             st.model, st.exotendons, st.base, path.chosen, path.chosen_sd, path.current, st.fit_trials,
             st.heldout_trials, st.outputs, use_heldout)
-        path.steps.append(joint)
+        st.record(path, joint)
+        _reselect_forms(pool, st, path)
+        if not _explained(path.current, noise.sd, use_heldout) and _swap_effects(pool, st, path, start_residual):
+            _reselect_forms(pool, st, path)
     return path
+
+
+def _screened(st: _Setting, named_effects: list[EffectInstance]) -> list[ScreenResult]:
+    """The screening of ``st.ctx.residual``, less the effects already named (any form of their family at
+    their location) and the transmission effects of exotendons whose finger-side tension is measured."""
+    taken = {(family_of(e.name), e.location) for e in named_effects}
+    return [s for s in screen(st.ctx, st.effects) if (family_of(s.name), s.location) not in taken
+            and not (s.name in TRANSMISSION_EFFECTS and s.location in st.load_cells)]
+
+
+def _swap_effects(pool: JobPool, st: _Setting, path: _Path, start_residual: np.ndarray) -> bool:
+    """Stepwise selection's swap, for a path that leaves the data unexplained: an effect named early, while
+    the others were missing, may be a proxy (a wide passive-stiffness curve for a joint offset beside a
+    strap's compliance). For each named effect, the inverse-dynamics residual less the *other* named
+    effects' forces is screened again; the best SWAP_CANDIDATES effects not yet named are each fitted
+    together with the others (:func:`refine_jointly`, from their current values) and the best replaces it
+    where it scores better. True where an effect was replaced."""
+    ctx, use_heldout = st.ctx, st.use_heldout
+    swapped = False
+    try:
+        for i in range(len(path.chosen)):
+            if _explained(path.current, st.noise.sd, use_heldout):
+                break
+            others = [e for j, e in enumerate(path.chosen) if j != i]
+            ctx.residual = start_residual - sum(_tau_of(ctx, e) for e in others)
+            top = _screened(st, path.chosen)[:SWAP_CANDIDATES]
+            fits = pool.map(_refine_jointly_job, [(st.model, st.exotendons, st.base, others + [s.instance()],
+                                                   st.fit_trials, st.heldout_trials, st.outputs, JOINT_REFIT_NFEV)
+                                                  for s in top])
+            if not fits:
+                continue
+            fits.sort(key=lambda f: _score(f[0], use_heldout))
+            best, sds = fits[0]
+            kept = _score(best, use_heldout) < _score(path.current, use_heldout)
+            record = {"step": "swap", "replaced": path.chosen[i].as_dict(), "kept": bool(kept),
+                      "tried": [{"effect": f.new.as_dict(), "score": _score(f, use_heldout)} for f, _ in fits],
+                      "score_before": _score(path.current, use_heldout), "score_after": _score(best, use_heldout)}
+            if kept:        # its runner-up: the effect it replaces or the other one tried, whichever scores better
+                rival = min([path.current] + [f for f, _ in fits[1:]], key=lambda c: _score(c, use_heldout))
+                z = (paired_z(rival.heldout_r, best.heldout_r, st.noise) if use_heldout
+                     else (rival.bic - best.bic) / 2.0)
+                record |= {"runner_up": {"name": rival.new.name if rival is not path.current else path.chosen[i].name,
+                                         "location": rival.new.location if rival is not path.current
+                                         else path.chosen[i].location, "z_behind": float(z)},
+                           "distinguishable": bool(z >= Z_DISTINCT)}
+                path.distinguishable = path.distinguishable and bool(z >= Z_DISTINCT)
+            st.record(path, record)
+            if kept:
+                fitted = best.effects[len(st.base):]
+                order = [j for j in range(len(path.chosen)) if j != i] + [i]
+                for j, inst, sd in zip(order, fitted, sds):
+                    path.chosen[j] = _simplest(inst, sd)
+                    path.chosen_sd[j] = sd
+                path.current = best
+                swapped = True
+    finally:
+        ctx.residual = start_residual - sum(_tau_of(ctx, e) for e in path.chosen)
+    return swapped
+
+
+def _reselect_forms(pool: JobPool, st: _Setting, path: _Path) -> None:
+    """Each named effect's form was chosen in its own step, while the effects named after it were still
+    missing from the model (a linear tendon friction beside an unexplained compliance can score better as
+    a capstan): with every effect named, each one's form is chosen again, the others fixed at their
+    (jointly refitted) values, every form (the named one too) refitted on that base; the chosen form's fit
+    replaces the effect where it scores better than the path's."""
+    for i, inst in enumerate(list(path.chosen)):
+        if len(forms_of(inst.name)) < 2:
+            continue
+        others = [e for j, e in enumerate(path.chosen) if j != i]
+        current = path.current
+        as_last = Candidate(st.base + others + [inst], path.chosen_sd[i], current.sse_fit, current.n_fit,
+                            current.n_params, current.heldout_r, current.heldout_rms, current.nfev)
+        chosen_form, selection = _select_form(pool, st.model, st.exotendons, st.base + others, as_last,
+                                              st.fit_trials, st.heldout_trials, st.outputs, st.use_heldout, st.noise,
+                                              refit_best=True)
+        if selection is None:
+            continue
+        path.forms = [f for f in path.forms if f["location"] != inst.location] + [selection | {"reselected": True}]
+        changed = chosen_form.new.name != inst.name
+        st.record(path, {"step": "form reselection", "location": inst.location, "was": inst.name,
+                           "chosen": chosen_form.new.name, "changed": bool(changed)})
+        if _score(chosen_form, st.use_heldout) < _score(current, st.use_heldout):
+            path.chosen[i] = _simplest(chosen_form.new, chosen_form.sd)
+            path.chosen_sd[i] = chosen_form.sd
+            path.current = chosen_form
 
 
 def _explained(c: Candidate, sigma: float, use_heldout: bool) -> bool:
@@ -405,7 +506,7 @@ def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
 
 
 def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_trials, heldout_trials, outputs,
-                 use_heldout: bool, noise: NoiseModel) -> tuple[Candidate, dict | None]:
+                 use_heldout: bool, noise: NoiseModel, refit_best: bool = False) -> tuple[Candidate, dict | None]:
     """Model selection between the functional forms of the best candidate's effect (tendon friction:
     linear or capstan): every other form is fitted at the same location (started from the best's
     parameter where the forms have one each, else from the shared parameters and the point where the
@@ -414,12 +515,14 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
     is kept only where it lowers the held-out error significantly (:func:`_form_significant`), one with
     as many where it scores better. ``distinguishable`` is false where the runner-up form is within
     Z_DISTINCT noise SDs. The evidence: each form's score and held-out RMS, and how many noise SDs the
-    runner-up is behind (``z_behind``; < 0: the kept, simpler form is that far behind the best-scoring one)."""
+    runner-up is behind (``z_behind``; < 0: the kept, simpler form is that far behind the best-scoring one).
+    ``refit_best``: ``best``'s own form is refitted beside the others (its parameters were fitted with a
+    different base), so that every form is fitted on the same base."""
     forms = [f for f in forms_of(best.new.name) if f != best.new.name]
     if not forms:
         return best, None
     value = list(best.new.parameters.values())
-    starts = []
+    starts = [best.new] if refit_best else []
     for form in forms:
         if LIBRARY[form].nested_start:        # a second start at the form's typical values (the fits may stall)
             starts.append(EffectInstance(form, best.new.location, {}))
@@ -432,6 +535,9 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
         start = {q.name: min(max(start[q.name], q.lo), q.hi) for q in params if q.name in start}
         starts.append(EffectInstance(form, best.new.location, start))
     others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
+    if refit_best:
+        refit, *others = others
+        best = min(best, refit, key=lambda c: _score(c, use_heldout))
     fits = {}
     for c in sorted(others, key=lambda c: _score(c, use_heldout)):    # each form's best start
         fits.setdefault(c.new.name, c)
