@@ -1,7 +1,10 @@
 """Functional forms and pairs: tendon friction in the capstan form is named as tendon friction at the
 right exotendon, its form chosen over the linearised one with the evidence, and the gap closes to the
 noise floor; a cubic passive stiffness likewise against the double-exponential form; a Coulomb
-friction beside a stronger non-linear stiffness at another joint: both named.
+friction beside a stronger non-linear stiffness at another joint: both named. With two effects named, a
+form chosen while the other effect was missing is chosen again (linear tendon friction beside a strap's
+compliance, first named as a capstan), and a proxy named first (a wide passive-stiffness curve for a joint
+offset beside a strap's compliance) is swapped for the effect it stands for.
 The first forms (linear tendon friction, plain Coulomb friction) must be named in their own form, not
 as their second one: test_identify.py's matrix cases require it (``named_exactly``)."""
 
@@ -11,7 +14,11 @@ import numpy as np
 import pytest
 
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance, Plan, family_of, forms_of, make_plan
+from fingerexo_cli.batch.executors import JobPool
+from fingerexo_cli.workflows.diagnose import identify
 from fingerexo_cli.workflows.diagnose.identify import diagnose
+from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
+from fingerexo_cli.workflows.diagnose.screen import context_from_trials
 from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from tests.support.matrix import rig_model
@@ -94,3 +101,70 @@ def test_coulomb_friction_beside_a_stronger_stiffness_at_another_joint_is_named_
     assert joint["kept"] == (joint["score_after"] < joint["score_before"])
     assert d.final.heldout_mse <= min(s["score_after"] for s in named_steps)
 
+
+
+def _named_path(model, hidden, named, noise_deg=0.2, duration_s=DURATION_S):
+    """The setting of a diagnosis of trials with ``hidden`` effects and a path that has named ``named``
+    (not fitted: the values a proxy took in the matrix), for the steps after the greedy ones."""
+    fit = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=s, effects=hidden) for s in (11, 12)]
+    held = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=13, effects=hidden)]
+    outputs = identify._outputs(fit + held)
+    ctx = context_from_trials(model, fit, EXO)
+    noise = estimate_noise(identify.residuals(model, EXO, [], held, outputs), len(held[0].time_s), 100.0)
+    st = identify._Setting(model, EXO, [], ctx, fit, held, outputs, True, noise, set(), None, 4)
+    r_fit = identify.residuals(model, EXO, named, fit, outputs, identify.FIT_STRIDE)
+    current = identify.Candidate(list(named), {}, float(r_fit @ r_fit), len(r_fit), 0,
+                                 identify.residuals(model, EXO, named, held, outputs),
+                                 identify._rms_per_channel(model, EXO, named, held, outputs))
+    path = identify._Path(list(named), [{} for _ in named], current, [], [], [])
+    return st, path
+
+
+def test_a_form_chosen_while_the_other_effect_was_missing_is_chosen_again(model):
+    """Linear tendon friction beside a strap's compliance: in the matrix the friction's form was chosen in
+    step 1, with the compliance still missing, and came out as a capstan (held-out RMS 0.34 against 0.22
+    deg for the linear form once the compliance was named). Chosen again with the compliance in the model,
+    every form refitted on that base: the linear form, mu within 10 %, the data explained."""
+    hidden = [EffectInstance("tendon_friction", "TFP", {"mu": 0.3}),
+              EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.03})]
+    st, path = _named_path(model, hidden, [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.32}),
+                                           EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.027})])
+    before = path.current.heldout_mse
+    pool = JobPool(2, max_jobs=4)
+    try:
+        identify._reselect_forms(pool, st, path)
+    finally:
+        pool.close()
+    friction = next(e for e in path.chosen if family_of(e.name) == "tendon_friction")
+    assert friction.name == "tendon_friction" and friction.parameters["mu"] == pytest.approx(0.3, rel=0.1)
+    assert {s["location"] for s in path.steps if s["step"] == "form reselection"} == {"TFP", "exo_mid"}
+    assert path.current.heldout_mse < before
+    assert identify._explained(path.current, st.noise.sd, True), path.current.heldout_rms
+
+
+def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
+    """A PIP joint offset (a constant moment k_pip delta) beside a strap's compliance: in the matrix step 1
+    named a passive-stiffness curve at PIP at its widest (w = 1 rad, nearly constant over the visited range),
+    and the path ended unexplained. Screened again with the compliance's force removed, the offset is
+    the best candidate; fitted together with the compliance it replaces the curve: both named at their
+    values (10 %), the data explained, the swap recorded with its runner-up."""
+    hidden = [EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.03}),
+              EffectInstance("joint_offset", "pip", {"delta_rad": 0.15})]
+    proxy = EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.0037, "k_flex_Nm": 0.0, "width_rad": 1.0})
+    st, path = _named_path(model, hidden, [proxy, EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.023})])
+    assert not identify._explained(path.current, st.noise.sd, True)       # the proxy leaves a gap
+    start_residual = st.ctx.residual
+    pool = JobPool(2, max_jobs=4)
+    try:
+        swapped = identify._swap_effects(pool, st, path, start_residual)
+    finally:
+        pool.close()
+    assert swapped
+    named = {e.name: e for e in path.chosen}
+    assert set(named) == {"joint_offset", "interface_compliance"}
+    assert named["joint_offset"].location == "pip"
+    assert named["joint_offset"].parameters["delta_rad"] == pytest.approx(0.15, rel=0.1)
+    assert named["interface_compliance"].parameters["k_Nm_per_rad"] == pytest.approx(0.03, rel=0.1)
+    assert identify._explained(path.current, st.noise.sd, True), path.current.heldout_rms
+    [swap] = [s for s in path.steps if s["step"] == "swap" and s["kept"]]
+    assert swap["replaced"]["name"] == "nonlinear_passive_stiffness" and swap["runner_up"]["z_behind"] > 0
