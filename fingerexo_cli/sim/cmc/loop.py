@@ -28,7 +28,7 @@ from fingerexo_cli.model.augment import PassiveEffects
 from fingerexo_cli.model.build import BuiltModel
 from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
 from fingerexo_cli.sim.cmc.hooks import ControllerInLoop, DeviceHook, NoDevice
-from fingerexo_cli.sim.cmc.qp import DaqpQP, make_qp
+from fingerexo_cli.sim.cmc.qp import DaqpQP, QpsolversQP, TrackingQP, make_qp
 from fingerexo_cli.sim.reference import Reference
 
 
@@ -300,8 +300,8 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     return traj
 
 
-def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer, qp: DaqpQP,
-                        dyn: ActivationDynamics, problem: Problem, reference: Reference,
+def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer,
+                        qp: DaqpQP | TrackingQP | QpsolversQP, dyn: ActivationDynamics, problem: Problem, reference: Reference,
                         pinned: tuple[np.ndarray, np.ndarray] | None) -> None:
     """Static optimisation at t = 0 with steady-state bounds: activations that hold the start posture
     (``pinned``: a device's QP columns and the activations of its first command, held fixed)."""
