@@ -25,7 +25,7 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
   deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
-                                        [--first-pair K]
+                                        [--first-pair K] [--clean-seeds N]
 """
 
 from __future__ import annotations
@@ -63,9 +63,10 @@ def _right(r: dict, expect: str = "named") -> bool:
 
 
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
-                    effects: list[str] | None = None, first_pair: int = 0) -> dict[str, list[dict]]:
-    """Blocks (a)-(d) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
-    these effects in blocks (a) and (c))."""
+                    effects: list[str] | None = None, first_pair: int = 0,
+                    clean_seeds: int = 10) -> dict[str, list[dict]]:
+    """Blocks (a)-(e) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
+    these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds)."""
     by_name = {c.name: c for c in CASES}
     out: dict[str, list[dict]] = {}
     if "a" in blocks:
@@ -94,11 +95,11 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
             bar.advance(task)
     if "c" in blocks:
         out["c"] = []
-        for case in (c for c in CASES if not effects or c.name in effects):
+        for case in (c for c in CASES if effects is None or c.name in effects):
             r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED)
             out["c"].append(r | {"case": f"{case.name}@{case.location}", "right": _right(r)})
             bar.advance(task)
-        for seed in range(10):
+        for seed in range(clean_seeds):
             r = run_matrix_case(model, exo, [], seeds=(400 + 3 * seed, 401 + 3 * seed), heldout_seed=402 + 3 * seed,
                                 **COLOURED)
             out["c"].append(r | {"case": f"clean, seed {seed}", "right": not r["named"], "clean": True})
@@ -154,13 +155,15 @@ def main() -> None:
     parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d, e (module docstring)")
     parser.add_argument("--pairs", type=int, default=None, help="block (b): N pairs (all by default)")
     parser.add_argument("--first-pair", type=int, default=0, help="block (b): start at this pair (0-based)")
+    parser.add_argument("--clean-seeds", type=int, default=10, help="block (c): clean seeds (after its effects; "
+                        "--effects with no names: the clean seeds alone)")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
         console, model = Console(), rig_model()
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
             blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
-                                     args.first_pair)
+                                     args.first_pair, args.clean_seeds)
         block_tables(console, blocks)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         path = args.out.with_name(args.out.stem + "_blocks.json")
