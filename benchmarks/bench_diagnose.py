@@ -25,7 +25,7 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
   deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
-                                        [--first-pair K] [--clean-seeds N]
+                                        [--first-pair K] [--clean-seeds N] [--cases LABEL ...]
 """
 
 from __future__ import annotations
@@ -64,11 +64,15 @@ def _right(r: dict, expect: str = "named") -> bool:
 
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
                     effects: list[str] | None = None, first_pair: int = 0,
-                    clean_seeds: int = 10) -> dict[str, list[dict]]:
+                    clean_seeds: int = 10, cases: list[str] | None = None,
+                    checkpoint=lambda out: None) -> dict[str, list[dict]]:
     """Blocks (a)-(e) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
-    these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds)."""
+    these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds;
+    ``cases``: only the cases of blocks (b), (d) and (e) with these labels). ``checkpoint(out)`` after
+    every case."""
     by_name = {c.name: c for c in CASES}
     out: dict[str, list[dict]] = {}
+    wanted = (lambda label: True) if not cases else (lambda label: label in cases)
     if "a" in blocks:
         out["a"] = []
         for name, location in SECOND_FORMS.items():
@@ -77,6 +81,7 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
             for noise in NOISE_LEVELS_DEG:
                 r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise)
                 out["a"].append(r | {"case": f"{name}@{location}, {noise:g} deg", "right": _right(r)})
+                checkpoint(out)
                 bar.advance(task)
         if not effects or "joint_damping" in effects:
             for noise in NOISE_LEVELS_DEG:
@@ -84,25 +89,32 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 right = _right(r) and any(e["name"] == "joint_damping" and abs(e["parameters"]["exponent"] - 1.0) > 0.1
                                           for e in r["named"])
                 out["a"].append(r | {"case": f"joint_damping (power law, n = 0.5)@mcp, {noise:g} deg", "right": right})
+                checkpoint(out)
                 bar.advance(task)
     if "b" in blocks:
         screened = [c for c in CASES if c.name not in SECOND_FORMS]
         pairs = [(x, y) for i, x in enumerate(screened) for y in screened[i + 1:] if x.location != y.location]
         out["b"] = []
         for x, y in pairs[first_pair:None if n_pairs is None else first_pair + n_pairs]:
+            label = f"{x.name}@{x.location} + {y.name}@{y.location}"
+            if not wanted(label):
+                continue
             r = run_matrix_case(model, exo, [x.instance("large"), y.instance("large")], 0.2)
-            out["b"].append(r | {"case": f"{x.name}@{x.location} + {y.name}@{y.location}", "right": _right(r)})
+            out["b"].append(r | {"case": label, "right": _right(r)})
+            checkpoint(out)
             bar.advance(task)
     if "c" in blocks:
         out["c"] = []
         for case in (c for c in CASES if effects is None or c.name in effects):
             r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED)
             out["c"].append(r | {"case": f"{case.name}@{case.location}", "right": _right(r)})
+            checkpoint(out)
             bar.advance(task)
         for seed in range(clean_seeds):
             r = run_matrix_case(model, exo, [], seeds=(400 + 3 * seed, 401 + 3 * seed), heldout_seed=402 + 3 * seed,
                                 **COLOURED)
             out["c"].append(r | {"case": f"clean, seed {seed}", "right": not r["named"], "clean": True})
+            checkpoint(out)
             bar.advance(task)
     if "e" in blocks:
         out["e"] = []
@@ -110,15 +122,22 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
         for friction in (EffectInstance("coulomb_friction", "dip", {"f_Nm": 1e-3}),
                          EffectInstance("joint_damping", "dip", {"c_Nms": 1e-3, "exponent": 1.0})):
             for design in ("multisine", "staircase"):
+                label = f"{friction.name}@dip + stiffness@pip, 0.4 deg, {design}"
+                if not wanted(label):
+                    continue
                 r = run_matrix_case(model, exo, [friction, stiffness], 0.4, input_design=design)
-                out["e"].append(r | {"case": f"{friction.name}@dip + stiffness@pip, 0.4 deg, {design}",
-                                     "right": bool(r["named_exactly"])})
+                out["e"].append(r | {"case": label, "right": bool(r["named_exactly"])})
+                checkpoint(out)
                 bar.advance(task)
     if "d" in blocks:
         out["d"] = []
         for noise in NOISE_LEVELS_DEG:
+            label = f"{1000 * DELAY_S:.0f} ms input delay, {noise:g} deg"
+            if not wanted(label):
+                continue
             r = run_matrix_case(model, exo, [], noise, input_delay_s=DELAY_S)
-            out["d"].append(r | {"case": f"{1000 * DELAY_S:.0f} ms input delay, {noise:g} deg", "right": _right(r, "partial")})
+            out["d"].append(r | {"case": label, "right": _right(r, "partial")})
+            checkpoint(out)
             bar.advance(task)
     return out
 
@@ -157,17 +176,23 @@ def main() -> None:
     parser.add_argument("--first-pair", type=int, default=0, help="block (b): start at this pair (0-based)")
     parser.add_argument("--clean-seeds", type=int, default=10, help="block (c): clean seeds (after its effects; "
                         "--effects with no names: the clean seeds alone)")
+    parser.add_argument("--cases", nargs="*", default=None, help="blocks (b), (d), (e): only the cases with these "
+                        "labels (as the tables print them)")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
         console, model = Console(), rig_model()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        path = args.out.with_name(args.out.stem + "_blocks.json")
+
+        def checkpoint(out):        # every case as it ends: a long run interrupted keeps what it did
+            path.write_text(json.dumps(out, indent=1, default=float))
+
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
             blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
-                                     args.first_pair, args.clean_seeds)
+                                     args.first_pair, args.clean_seeds, args.cases, checkpoint)
         block_tables(console, blocks)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        path = args.out.with_name(args.out.stem + "_blocks.json")
-        path.write_text(json.dumps(blocks, indent=1, default=float))
+        checkpoint(blocks)
         console.print(f"wrote {path}")
         if "base" not in args.blocks:
             return

@@ -160,9 +160,14 @@ class Plan:
         form T (1 - e^-a) while the motor reels the cable in and T (e^a - 1) while the finger draws it
         out (a = mu x wrap angle; Euler-Eytelwein: the tension at the finger is T e^-+a). Both reduce to
         a T for small a."""
+        reeled_in, drawn_out = self.tendon_friction_factors()
+        return tension_N * np.where(speed_m_s < 0.0, reeled_in, drawn_out)
+
+    def tendon_friction_factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Friction per newton of motor-side tension (:meth:`tendon_friction_N`) while the motor reels each
+        exotendon in, mu + 1 - e^-a, and while the finger draws it out, mu + e^a - 1."""
         a = self.tendon_wrap
-        capstan = np.where(speed_m_s < 0.0, -np.expm1(-a), np.expm1(a))
-        return tension_N * (self.tendon_mu + capstan)
+        return self.tendon_mu + -np.expm1(-a), self.tendon_mu + np.expm1(a)
 
 
 class Effect(ABC):

@@ -40,8 +40,8 @@ from scipy.optimize import least_squares
 
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.io.measured import MeasuredTrial
-from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, forms_of, make_plan
-from fingerexo_cli.workflows.diagnose.replay import replay_measured
+from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, forms_of
+from fingerexo_cli.workflows.diagnose.evaluate import FIT_STRIDE, Evaluator, residuals, residuals_and_rms
 from fingerexo_cli.workflows.diagnose.noise import NoiseModel, gain_sd
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
 from fingerexo_cli.workflows.diagnose.transmission import TRANSMISSION_EFFECTS
@@ -50,7 +50,6 @@ from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult,
 MIN_GAIN = 0.05
 Z_SIGNIFICANT = 4.0
 Z_DISTINCT = 2.0
-FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
 MAX_EFFECTS = 2
 FORM_CANDIDATES = 1          # the best refined candidates whose other functional forms are fitted too
 JOINT_REFIT_NFEV = 15        # the joint refit of the named effects starts near its optimum
@@ -88,28 +87,6 @@ def _outputs(trials: list[MeasuredTrial]) -> list[str]:
     return sorted(set.intersection(*(set(t.angle_rad) for t in trials)), key=list(trials[0].angle_rad).index)
 
 
-def residuals(model, exotendons, effects, trials, outputs, stride=1) -> np.ndarray:
-    """measured - simulated for every trial, channel and (strided) sample, concatenated."""
-    plan = make_plan(model, exotendons, effects)
-    parts = []
-    for trial in trials:
-        sim = replay_measured(plan, trial, exotendons, outputs)
-        for j in outputs:
-            parts.append((trial.angle_rad[j] - sim.angle_rad[j])[::stride])
-    r = np.concatenate(parts)
-    return np.where(np.isfinite(r), r, 1.0)     # a diverged simulation counts as 1 rad everywhere
-
-
-def _rms_per_channel(model, exotendons, effects, trials, outputs) -> dict[str, float]:
-    plan = make_plan(model, exotendons, effects)
-    sq = {j: [] for j in outputs}
-    for trial in trials:
-        sim = replay_measured(plan, trial, exotendons, outputs)
-        for j in outputs:
-            sq[j].append((trial.angle_rad[j] - sim.angle_rad[j]) ** 2)
-    return {j: float(np.sqrt(np.mean(np.concatenate(v)))) for j, v in sq.items()}
-
-
 def _effective_n(r: np.ndarray) -> float:
     """N (1 - rho) / (1 + rho), rho the lag-1 autocorrelation of ``r``: its count of independent samples."""
     x = r - r.mean()
@@ -130,16 +107,20 @@ def paired_z(r_a: np.ndarray, r_b: np.ndarray, noise: NoiseModel) -> float:
 
 
 def refine(model, exotendons, base: list[EffectInstance], start: EffectInstance, fit_trials, heldout_trials,
-           outputs, max_nfev: int = 30) -> Candidate:
+           outputs, max_nfev: int = 30, evaluator: Evaluator | None = None) -> Candidate:
     """Fit ``start``'s parameters (all of them, shape included) by re-simulation, ``base`` fixed."""
-    candidate, _ = refine_jointly(model, exotendons, base, [start], fit_trials, heldout_trials, outputs, max_nfev)
+    candidate, _ = refine_jointly(model, exotendons, base, [start], fit_trials, heldout_trials, outputs, max_nfev,
+                                  evaluator)
     return candidate
 
 
 def refine_jointly(model, exotendons, base: list[EffectInstance], starts: list[EffectInstance], fit_trials,
-                   heldout_trials, outputs, max_nfev: int = 30) -> tuple[Candidate, list[dict[str, float]]]:
+                   heldout_trials, outputs, max_nfev: int = 30,
+                   evaluator: Evaluator | None = None) -> tuple[Candidate, list[dict[str, float]]]:
     """Fit every parameter of ``starts`` together (in units of their typical magnitudes, bounded) by
-    re-simulation, ``base`` fixed: the candidate (its ``sd`` the last effect's) and each effect's SDs."""
+    re-simulation, ``base`` fixed: the candidate (its ``sd`` the last effect's) and each effect's SDs.
+    ``evaluator``: where the residuals are computed (:mod:`.evaluate`; by default here, one by one)."""
+    ev = evaluator or Evaluator(model, exotendons, fit_trials, heldout_trials or [], outputs)
     specs = [(i, q) for i, s in enumerate(starts) for q in LIBRARY[s.name].params]
     typical = np.array([q.typical for _, q in specs])
     lo = np.array([q.lo for _, q in specs]) / typical
@@ -154,9 +135,13 @@ def refine_jointly(model, exotendons, base: list[EffectInstance], starts: list[E
         return [EffectInstance(s.name, s.location, v) for s, v in zip(starts, values)]
 
     def fun(z):
-        return residuals(model, exotendons, base + instances(z), fit_trials, outputs, FIT_STRIDE)
+        return ev.fit([base + instances(z)])[0]
 
-    fit = least_squares(fun, x0, bounds=(lo, hi), diff_step=1e-2, max_nfev=max_nfev, x_scale=1.0)
+    def jacobian_columns(_fun, zs):       # a finite-difference Jacobian's evaluations, side by side
+        return ev.fit([base + instances(z) for z in zs])
+
+    fit = least_squares(fun, x0, bounds=(lo, hi), diff_step=1e-2, max_nfev=max_nfev, x_scale=1.0,
+                        workers=jacobian_columns if ev.pooled else None)
     r = fit.fun
     n, k = len(r), len(specs)
     sse = float(r @ r)
@@ -171,18 +156,9 @@ def refine_jointly(model, exotendons, base: list[EffectInstance], starts: list[E
     fitted = base + instances(fit.x)
     held_r, held_rms = None, {}
     if heldout_trials:
-        held_r = residuals(model, exotendons, fitted, heldout_trials, outputs)
-        held_rms = _rms_per_channel(model, exotendons, fitted, heldout_trials, outputs)
+        held_r, held_rms = ev.heldout(fitted)
     n_base = sum(len(LIBRARY[b.name].params) for b in base)
     return Candidate(fitted, sds[-1], sse, n, n_base + k, held_r, held_rms, int(fit.nfev)), sds
-
-
-def _refine_job(args):
-    return refine(*args)
-
-
-def _refine_jointly_job(args):
-    return refine_jointly(*args)
 
 
 @dataclass
@@ -230,26 +206,27 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     t_screen = time.perf_counter() - t_start
 
     nominal_r = residuals(model, exotendons, base, fit_trials, outputs, FIT_STRIDE)
-    nominal_held = residuals(model, exotendons, base, heldout_trials, outputs) if use_heldout else None
+    nominal_held, nominal_rms = (residuals_and_rms(model, exotendons, base, heldout_trials, outputs) if use_heldout
+                                 else (None, {}))
     # where a load cell measures the finger-side tension, the transmission is not an angle effect
     load_cells = {e for e in exotendons if all(e in t.finger_tension_N for t in fit_trials + heldout_trials)}
     judged = heldout_trials if use_heldout else fit_trials
     noise = estimate_noise(nominal_held if use_heldout else residuals(model, exotendons, base, fit_trials, outputs),
                            len(judged[0].time_s), 1.0 / float(np.median(np.diff(judged[0].time_s))))
     sigma = noise.sd
-    nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held,
-                        _rms_per_channel(model, exotendons, base, heldout_trials, outputs) if use_heldout else {})
+    nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held, nominal_rms)
     setting = _Setting(model, exotendons, base, ctx, fit_trials, heldout_trials, outputs, use_heldout, noise,
                        load_cells, effects, n_refine, progress, t_start)
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
+    ev = Evaluator(model, exotendons, fit_trials, heldout_trials, outputs, pool)
     finished = False
     try:
         if _at_noise_floor(nominal, use_heldout, sigma):    # nothing above the noise to explain: no effect can gain
             path = _Path([], [], nominal, [{"step": 1, "best": None, "significant": False, "reason":
                           "the nominal model is at the sensor-noise floor: no effect can gain MIN_GAIN"}], [], [])
         else:
-            path = _greedy(pool, setting, nominal, max_effects)
+            path = _greedy(ev, setting, nominal, max_effects)
             # a greedy path that leaves the data unexplained may have taken a proxy first: the path
             # through step 1's runner-up is tried, and the one with the lower held-out error kept
             alternatives = [c for c in path.first_refined[1:1 + ALTERNATIVE_PATHS]
@@ -258,7 +235,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                 tried = [{"first": path.chosen[0].as_dict() if path.chosen else None, "score": _score(path.current, use_heldout)}]
                 for alternative in alternatives:
                     ctx.residual = residual_backup
-                    other = _greedy(pool, setting, nominal, max_effects, first=alternative)
+                    other = _greedy(ev, setting, nominal, max_effects, first=alternative)
                     tried.append({"first": alternative.new.as_dict(), "score": _score(other.current, use_heldout)})
                     if _score(other.current, use_heldout) < _score(path.current, use_heldout):
                         path = other
@@ -313,7 +290,7 @@ class _Path:
     first_refined: list[Candidate] = field(default_factory=list)
 
 
-def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, first: Candidate | None = None) -> _Path:
+def _greedy(ev: Evaluator, st: _Setting, nominal: Candidate, max_effects: int, first: Candidate | None = None) -> _Path:
     """Steps 1.. of the module docstring from the nominal model: screen, refine, choose the form, add the
     best effect while it is significant; then the joint refit. ``first``: step 1's effect is given (an
     alternative path), its form chosen as in any step."""
@@ -328,7 +305,7 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
             top = _distinct_top(screened, st.n_refine)
             jobs = [(st.model, st.exotendons, st.base + path.chosen, s.instance(), st.fit_trials, st.heldout_trials,
                      st.outputs) for s in top]
-            refined = pool.map(_refine_job, jobs)
+            refined = ev.map(refine, jobs)
             if st.progress:
                 st.progress(step, len(refined))
             for s, c in zip(top, refined):
@@ -342,7 +319,7 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
                                    "parameters": s.parameters})
         refined.sort(key=lambda c: _score(c, use_heldout))
         for k in range(min(FORM_CANDIDATES, len(refined))):     # the best FORM_CANDIDATES, each in its best form
-            chosen_form, selection = _select_form(pool, st.model, st.exotendons, st.base + path.chosen, refined[k],
+            chosen_form, selection = _select_form(ev, st.model, st.exotendons, st.base + path.chosen, refined[k],
                                                   st.fit_trials, st.heldout_trials, st.outputs, use_heldout, noise)
             if selection:
                 path.forms.append(selection)
@@ -380,11 +357,11 @@ def _greedy(pool: JobPool, st: _Setting, nominal: Candidate, max_effects: int, f
     if len(path.chosen) > 1:
         path.current, path.chosen, path.chosen_sd, joint = _refit_jointly(
             st.model, st.exotendons, st.base, path.chosen, path.chosen_sd, path.current, st.fit_trials,
-            st.heldout_trials, st.outputs, use_heldout)
+            st.heldout_trials, st.outputs, use_heldout, ev)
         st.record(path, joint)
-        _reselect_forms(pool, st, path)
-        if not _explained(path.current, noise.sd, use_heldout) and _swap_effects(pool, st, path, start_residual):
-            _reselect_forms(pool, st, path)
+        _reselect_forms(ev, st, path)
+        if not _explained(path.current, noise.sd, use_heldout) and _swap_effects(ev, st, path, start_residual):
+            _reselect_forms(ev, st, path)
     return path
 
 
@@ -396,7 +373,7 @@ def _screened(st: _Setting, named_effects: list[EffectInstance]) -> list[ScreenR
             and not (s.name in TRANSMISSION_EFFECTS and s.location in st.load_cells)]
 
 
-def _swap_effects(pool: JobPool, st: _Setting, path: _Path, start_residual: np.ndarray) -> bool:
+def _swap_effects(ev: Evaluator, st: _Setting, path: _Path, start_residual: np.ndarray) -> bool:
     """Stepwise selection's swap, for a path that leaves the data unexplained: an effect named early, while
     the others were missing, may be a proxy (a wide passive-stiffness curve for a joint offset beside a
     strap's compliance). For each named effect, the inverse-dynamics residual less the *other* named
@@ -412,9 +389,9 @@ def _swap_effects(pool: JobPool, st: _Setting, path: _Path, start_residual: np.n
             others = [e for j, e in enumerate(path.chosen) if j != i]
             ctx.residual = start_residual - sum(_tau_of(ctx, e) for e in others)
             top = _screened(st, path.chosen)[:SWAP_CANDIDATES]
-            fits = pool.map(_refine_jointly_job, [(st.model, st.exotendons, st.base, others + [s.instance()],
-                                                   st.fit_trials, st.heldout_trials, st.outputs, JOINT_REFIT_NFEV)
-                                                  for s in top])
+            fits = ev.map(refine_jointly, [(st.model, st.exotendons, st.base, others + [s.instance()],
+                                            st.fit_trials, st.heldout_trials, st.outputs, JOINT_REFIT_NFEV)
+                                           for s in top])
             if not fits:
                 continue
             fits.sort(key=lambda f: _score(f[0], use_heldout))
@@ -446,7 +423,7 @@ def _swap_effects(pool: JobPool, st: _Setting, path: _Path, start_residual: np.n
     return swapped
 
 
-def _reselect_forms(pool: JobPool, st: _Setting, path: _Path) -> None:
+def _reselect_forms(ev: Evaluator, st: _Setting, path: _Path) -> None:
     """Each named effect's form was chosen in its own step, while the effects named after it were still
     missing from the model (a linear tendon friction beside an unexplained compliance can score better as
     a capstan): with every effect named, each one's form is chosen again, the others fixed at their
@@ -459,7 +436,7 @@ def _reselect_forms(pool: JobPool, st: _Setting, path: _Path) -> None:
         current = path.current
         as_last = Candidate(st.base + others + [inst], path.chosen_sd[i], current.sse_fit, current.n_fit,
                             current.n_params, current.heldout_r, current.heldout_rms, current.nfev)
-        chosen_form, selection = _select_form(pool, st.model, st.exotendons, st.base + others, as_last,
+        chosen_form, selection = _select_form(ev, st.model, st.exotendons, st.base + others, as_last,
                                               st.fit_trials, st.heldout_trials, st.outputs, st.use_heldout, st.noise,
                                               refit_best=True)
         if selection is None:
@@ -482,12 +459,12 @@ def _explained(c: Candidate, sigma: float, use_heldout: bool) -> bool:
 
 
 def _refit_jointly(model, exotendons, base, chosen, chosen_sd, current: Candidate, fit_trials, heldout_trials,
-                   outputs, use_heldout: bool):
+                   outputs, use_heldout: bool, evaluator: Evaluator | None = None):
     """The named effects were fitted one after another, each with the ones before it fixed: refit all of
     their parameters together, started from those values, and keep the joint fit where it scores better
     (held-out error; BIC without held-out trials; the same parameters, so no penalty)."""
     joint, sds = refine_jointly(model, exotendons, base, chosen, fit_trials, heldout_trials, outputs,
-                                max_nfev=JOINT_REFIT_NFEV)
+                                max_nfev=JOINT_REFIT_NFEV, evaluator=evaluator)
     kept = _score(joint, use_heldout) < _score(current, use_heldout)
     record = {"step": "joint refit", "effects": [e.as_dict() for e in joint.effects[len(base):]], "kept": bool(kept),
               "score_before": _score(current, use_heldout), "score_after": _score(joint, use_heldout)}
@@ -505,7 +482,7 @@ def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
     return inst
 
 
-def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_trials, heldout_trials, outputs,
+def _select_form(ev: Evaluator, model, exotendons, base, best: Candidate, fit_trials, heldout_trials, outputs,
                  use_heldout: bool, noise: NoiseModel, refit_best: bool = False) -> tuple[Candidate, dict | None]:
     """Model selection between the functional forms of the best candidate's effect (tendon friction:
     linear or capstan): every other form is fitted at the same location (started from the best's
@@ -534,7 +511,7 @@ def _select_form(pool: JobPool, model, exotendons, base, best: Candidate, fit_tr
             start |= LIBRARY[form].nested_start
         start = {q.name: min(max(start[q.name], q.lo), q.hi) for q in params if q.name in start}
         starts.append(EffectInstance(form, best.new.location, start))
-    others = pool.map(_refine_job, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
+    others = ev.map(refine, [(model, exotendons, base, s, fit_trials, heldout_trials, outputs) for s in starts])
     if refit_best:
         refit, *others = others
         best = min(best, refit, key=lambda c: _score(c, use_heldout))

@@ -177,44 +177,87 @@ def _rolled_out(m: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray, qadr: 
     return states[:, q_at + qadr], states[:, v_at + dofs]
 
 
+def _scalar_passive_terms(plan: Plan) -> list[tuple] | None:
+    """The plan's double-exponential and dead-band passive moments as per-dof scalar terms, for the loop to
+    compute with Python floats (and one ``np.exp`` call): the numbers of :meth:`Plan.add_passive_moments`.
+    None where a cubic term or two terms on one dof need the general formula."""
+    dofs = list(plan.nl_dof) + list(plan.db_dof)
+    if plan.cu_dof or len(set(dofs)) < len(dofs):
+        return None
+    return ([(True, *t) for t in zip(plan.nl_dof, plan.nl_qadr, plan.nl_lo, plan.nl_hi, plan.nl_k_ext, plan.nl_k_flex,
+                                     plan.nl_width)]
+            + [(False, *t, 0.0, 0.0) for t in zip(plan.db_dof, plan.db_qadr, plan.db_rest, plan.db_k, plan.db_play)])
+
+
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
              dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
              rub: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The replay step by step, for the plans whose effects act on the state each step."""
+    """The replay step by step, for the plans whose effects act on the state each step. The effects that
+    set model values after the position and velocity stages (a friction level, which the next step's
+    constraints take up; a power-law damping) split the step (``mj_step1``, set, ``mj_step2``); passive
+    moments of the angles alone, read only by the acceleration stage, are set before a whole ``mj_step``.
+    The loop does per step only what changes (the numbers of :meth:`Plan.add_passive_moments` and
+    :meth:`Plan.tendon_friction_N`, in fewer calls)."""
     m = plan.model
     n_steps = len(ctrl)
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
     st_dof = np.array(plan.st_dof, dtype=int)
-    sim_q = np.zeros((n_steps, len(qadr)))
-    sim_v = np.zeros((n_steps, len(dofs)))
+    split = has_pd or has_friction or st_dof.size > 0
+    scalar_terms = _scalar_passive_terms(plan) if has_nl else None
+    exps = np.empty(2)
+    reeled_in, drawn_out = rub.tendon_friction_factors()
+    col_of_tendon: dict[int, int] = {}
+    for col, t in enumerate(tendon):
+        col_of_tendon.setdefault(int(t), col)
+    qpos_at, qvel_at = np.empty((n_steps, m.nq)), np.empty((n_steps, m.nv))
     sim_delivered = tension.copy()
     qfrc = np.zeros(m.nv)
+    qpos, qvel, applied, data_ctrl = data.qpos, data.qvel, data.qfrc_applied, data.ctrl
     friction_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     for k in range(n_steps):
-        mujoco.mj_step1(m, data)
-        sim_q[k] = data.qpos[qadr]
-        sim_v[k] = data.qvel[dofs]
-        if has_nl:
+        qpos_at[k] = qpos
+        qvel_at[k] = qvel
+        if split:
+            mujoco.mj_step1(m, data)
+        if scalar_terms:
+            for double_exponential, dof, qa, a, b, c, d, e in scalar_terms:
+                q = float(qpos[qa])
+                if double_exponential:          # a, b, c, d, e: lo, hi, k_ext, k_flex, width
+                    exps[0] = -(q - a) / e
+                    exps[1] = (q - b) / e
+                    np.exp(exps, out=exps)
+                    applied[dof] = 0.0 + (c * exps[0] - d * exps[1])
+                else:                           # a, b, c: rest, k, play (dead_band)
+                    x = q - a
+                    beyond = abs(x) - c
+                    beyond = 0.0 if beyond < 0.0 else beyond
+                    sign = 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x
+                    applied[dof] = 0.0 - b * (sign * beyond)
+        elif has_nl:
             qfrc[:] = 0.0
-            plan.add_passive_moments(data.qpos, qfrc)
-            data.qfrc_applied[:] = qfrc
+            plan.add_passive_moments(qpos, qfrc)
+            applied[:] = qfrc
         if has_pd:
-            speed = np.maximum(np.abs(data.qvel[pd_dof]), MIN_SPEED_RAD_S)
+            speed = np.maximum(np.abs(qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n
         if st_dof.size:
-            m.dof_frictionloss[st_dof] = plan.stribeck_frictionloss(data.qvel[st_dof])
+            m.dof_frictionloss[st_dof] = plan.stribeck_frictionloss(qvel[st_dof])
         if has_friction:
-            m.tendon_frictionloss[friction_tendons] = rub.tendon_friction_N(tension[k, friction_cols],
-                                                                             data.ten_velocity[friction_tendons])
-        data.ctrl[:] = ctrl[k]
+            m.tendon_frictionloss[friction_tendons] = tension[k, friction_cols] * np.where(
+                data.ten_velocity[friction_tendons] < 0.0, reeled_in, drawn_out)
+        data_ctrl[:] = ctrl[k]
+        if not split:
+            mujoco.mj_step(m, data)
+            continue
         mujoco.mj_step2(m, data)
         # the friction constraint's force along a cable (+: lengthening) takes its share off the pull
         if has_friction and data.nefc:
-            rows = np.nonzero(data.efc_type == friction_type)[0]
-            for row in rows:
-                col = np.nonzero(tendon == data.efc_id[row])[0]
-                if col.size:
-                    sim_delivered[k, col[0]] -= data.efc_force[row]
-    return sim_q, sim_v, sim_delivered
+            efc_type, efc_id, efc_force = data.efc_type, data.efc_id, data.efc_force
+            for row in range(data.nefc):
+                if efc_type[row] == friction_type:
+                    col = col_of_tendon.get(int(efc_id[row]))
+                    if col is not None:
+                        sim_delivered[k, col] -= efc_force[row]
+    return qpos_at[:, qadr], qvel_at[:, dofs], sim_delivered

@@ -114,8 +114,7 @@ def _named_path(model, hidden, named, noise_deg=0.2, duration_s=DURATION_S):
     st = identify._Setting(model, EXO, [], ctx, fit, held, outputs, True, noise, set(), None, 4)
     r_fit = identify.residuals(model, EXO, named, fit, outputs, identify.FIT_STRIDE)
     current = identify.Candidate(list(named), {}, float(r_fit @ r_fit), len(r_fit), 0,
-                                 identify.residuals(model, EXO, named, held, outputs),
-                                 identify._rms_per_channel(model, EXO, named, held, outputs))
+                                 *identify.residuals_and_rms(model, EXO, named, held, outputs))
     path = identify._Path(list(named), [{} for _ in named], current, [], [], [])
     return st, path
 
@@ -132,7 +131,8 @@ def test_a_form_chosen_while_the_other_effect_was_missing_is_chosen_again(model)
     before = path.current.heldout_mse
     pool = JobPool(2, max_jobs=4)
     try:
-        identify._reselect_forms(pool, st, path)
+        identify._reselect_forms(identify.Evaluator(model, EXO, st.fit_trials, st.heldout_trials, st.outputs, pool),
+                                 st, path)
     finally:
         pool.close()
     friction = next(e for e in path.chosen if family_of(e.name) == "tendon_friction")
@@ -156,7 +156,8 @@ def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
     start_residual = st.ctx.residual
     pool = JobPool(2, max_jobs=4)
     try:
-        swapped = identify._swap_effects(pool, st, path, start_residual)
+        ev = identify.Evaluator(model, EXO, st.fit_trials, st.heldout_trials, st.outputs, pool)
+        swapped = identify._swap_effects(ev, st, path, start_residual)
     finally:
         pool.close()
     assert swapped

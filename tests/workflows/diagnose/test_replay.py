@@ -1,0 +1,52 @@
+"""The per-step replay loop: its fast paths give the numbers of the effects' own formulas."""
+
+import numpy as np
+import pytest
+
+from fingerexo_cli.model.effects import EffectInstance, make_plan
+from fingerexo_cli.workflows.diagnose.replay import replay_measured
+from fingerexo_cli.workflows.diagnose.synth import synthesize
+from tests.support.matrix import rig_model
+
+EXO = ["TFD", "TFP", "TE"]
+STIFFNESS = EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3})
+
+
+@pytest.fixture(scope="module")
+def model():
+    return rig_model()
+
+
+@pytest.mark.parametrize("effects", [[STIFFNESS],
+                                     [STIFFNESS, EffectInstance("interface_compliance_deadband", "exo_mid",
+                                                                {"k_Nm_per_rad": 0.03, "play_rad": 0.05})]])
+def test_the_passive_moments_fast_path_replays_what_the_general_formula_does(model, effects):
+    """Double-exponential and dead-band moments take the loop's scalar path; beside a cubic term of zero
+    stiffness (which adds nothing) the general one (:meth:`Plan.add_passive_moments`): the same angles, to
+    the last bit, and different from the nominal model's."""
+    trial = synthesize(model, EXO, 2.0, seed=3, effects=effects, noise_deg=0.0)
+    alone = replay_measured(make_plan(model, EXO, effects), trial, EXO)
+    zero_cubic = EffectInstance("nonlinear_passive_stiffness_cubic", "mcp", {"k3_Nm_per_rad3": 0.0})
+    general = replay_measured(make_plan(model, EXO, effects + [zero_cubic]), trial, EXO)
+    nominal = replay_measured(model, trial, EXO)
+    for joint in alone.angle_rad:
+        np.testing.assert_array_equal(alone.angle_rad[joint], general.angle_rad[joint])
+    assert np.max(np.abs(alone.angle_rad["pip"] - nominal.angle_rad["pip"])) > np.deg2rad(1.0)
+
+
+@pytest.mark.parametrize("effect", [EffectInstance("tendon_friction", "TFP", {"mu": 0.3}),
+                                    EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.4})])
+def test_tendon_friction_follows_the_capstan_equation_in_both_directions(model, effect):
+    """Euler-Eytelwein: friction T (1 - e^-a) while the motor reels the cable in, T (e^a - 1) while the
+    finger draws it out (a = mu x wrap; the linear form: mu T both ways)."""
+    plan = make_plan(model, EXO, [effect])
+    i = EXO.index("TFP")
+    tension = np.array([0.0, 2.0, 0.0])
+    reel_in = plan.tendon_friction_N(tension, np.array([0.0, -0.01, 0.0]))[i]
+    draw_out = plan.tendon_friction_N(tension, np.array([0.0, 0.01, 0.0]))[i]
+    if effect.name == "tendon_friction":
+        assert reel_in == pytest.approx(0.6) and draw_out == pytest.approx(0.6)
+    else:
+        assert reel_in == pytest.approx(2.0 * (1 - np.exp(-0.4)))
+        assert draw_out == pytest.approx(2.0 * (np.exp(0.4) - 1))
+    assert plan.tendon_friction_N(tension, np.array([0.01, 0.01, 0.01]))[[0, 2]].tolist() == [0.0, 0.0]
