@@ -192,19 +192,21 @@ def _scalar_passive_terms(plan: Plan) -> list[tuple] | None:
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
              dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
              rub: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The replay step by step, for the plans whose effects act on the state each step. The effects that
-    set model values after the position and velocity stages (a friction level, which the next step's
-    constraints take up; a power-law damping) split the step (``mj_step1``, set, ``mj_step2``); passive
-    moments of the angles alone, read only by the acceleration stage, are set before a whole ``mj_step``.
-    The loop does per step only what changes (the numbers of :meth:`Plan.add_passive_moments` and
-    :meth:`Plan.tendon_friction_N`, in fewer calls)."""
+    """The replay step by step, for the plans whose effects act on the state each step. Passive moments of
+    the angles are set before the step (the acceleration stage reads them); a friction level (Stribeck,
+    tendon), from the step's velocities after it, for the constraints the next step makes (its
+    ``frictionloss`` is read where the position stage builds them); a power-law damping, set from the
+    state's speeds between the velocity stage (whose passive force reads the last step's value) and the
+    integration, splits the step (``mj_step1``, set, ``mj_step2``). The loop does per step only what
+    changes (the numbers of :meth:`Plan.add_passive_moments` and :meth:`Plan.tendon_friction_N`, in fewer
+    calls)."""
     m = plan.model
     n_steps = len(ctrl)
     pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
     pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
     st_dof = np.array(plan.st_dof, dtype=int)
-    split = has_pd or has_friction or st_dof.size > 0
+    split = has_pd
     scalar_terms = _scalar_passive_terms(plan) if has_nl else None
     exps = np.empty(2)
     reeled_in, drawn_out = rub.tendon_friction_factors()
@@ -242,16 +244,16 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
         if has_pd:
             speed = np.maximum(np.abs(qvel[pd_dof]), MIN_SPEED_RAD_S)
             m.dof_damping[pd_dof] = pd_base + pd_c * speed ** pd_n
+        data_ctrl[:] = ctrl[k]
+        if split:
+            mujoco.mj_step2(m, data)
+        else:
+            mujoco.mj_step(m, data)
         if st_dof.size:
-            m.dof_frictionloss[st_dof] = plan.stribeck_frictionloss(qvel[st_dof])
+            m.dof_frictionloss[st_dof] = plan.stribeck_frictionloss(qvel_at[k, st_dof])
         if has_friction:
             m.tendon_frictionloss[friction_tendons] = tension[k, friction_cols] * np.where(
                 data.ten_velocity[friction_tendons] < 0.0, reeled_in, drawn_out)
-        data_ctrl[:] = ctrl[k]
-        if not split:
-            mujoco.mj_step(m, data)
-            continue
-        mujoco.mj_step2(m, data)
         # the friction constraint's force along a cable (+: lengthening) takes its share off the pull
         if has_friction and data.nefc:
             efc_type, efc_id, efc_force = data.efc_type, data.efc_id, data.efc_force
