@@ -278,7 +278,9 @@ class ConstantEffect(Effect):
 
 
 class NonlinearPassiveStiffness(Effect):
-    """Double-exponential passive joint moment (the form of Kuo & Deshpande 2012, J Biomech Eng 134):
+    """Double-exponential passive joint moment (the form Kuo & Deshpande 2012 fitted to the index MCP's
+    passive moment, "Muscle-tendon units provide limited contributions to the passive stiffness of the
+    index finger metacarpophalangeal joint", J Biomech 45:2531):
 
         tau(q) = k_ext exp(-(q - q_lo) / w) - k_flex exp((q - q_hi) / w)
 
