@@ -177,16 +177,16 @@ def _rolled_out(m: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray, qadr: 
     return states[:, q_at + qadr], states[:, v_at + dofs]
 
 
-def _scalar_passive_terms(plan: Plan) -> list[tuple] | None:
-    """The plan's double-exponential and dead-band passive moments as per-dof scalar terms, for the loop to
-    compute with Python floats (and one ``np.exp`` call): the numbers of :meth:`Plan.add_passive_moments`.
-    None where a cubic term or two terms on one dof need the general formula."""
+def _scalar_passive_terms(plan: Plan) -> tuple[list[tuple], list[tuple]] | None:
+    """The plan's double-exponential terms (dof, qadr, q_lo, q_hi, k_ext, k_flex, w) and dead-band terms
+    (dof, qadr, rest, k, play), for the loop to compute with Python floats (and one ``np.exp`` call): the
+    numbers of :meth:`Plan.add_passive_moments`. None where a cubic term or two terms on one dof need the
+    general formula."""
     dofs = list(plan.nl_dof) + list(plan.db_dof)
     if plan.cu_dof or len(set(dofs)) < len(dofs):
         return None
-    return ([(True, *t) for t in zip(plan.nl_dof, plan.nl_qadr, plan.nl_lo, plan.nl_hi, plan.nl_k_ext, plan.nl_k_flex,
-                                     plan.nl_width)]
-            + [(False, *t, 0.0, 0.0) for t in zip(plan.db_dof, plan.db_qadr, plan.db_rest, plan.db_k, plan.db_play)])
+    return (list(zip(plan.nl_dof, plan.nl_qadr, plan.nl_lo, plan.nl_hi, plan.nl_k_ext, plan.nl_k_flex, plan.nl_width)),
+            list(zip(plan.db_dof, plan.db_qadr, plan.db_rest, plan.db_k, plan.db_play)))
 
 
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
@@ -208,6 +208,7 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
     st_dof = np.array(plan.st_dof, dtype=int)
     split = has_pd
     scalar_terms = _scalar_passive_terms(plan) if has_nl else None
+    double_exponentials, dead_bands = scalar_terms or ([], [])
     exps = np.empty(2)
     reeled_in, drawn_out = rub.tendon_friction_factors()
     col_of_tendon: dict[int, int] = {}
@@ -224,19 +225,18 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
         if split:
             mujoco.mj_step1(m, data)
         if scalar_terms:
-            for double_exponential, dof, qa, a, b, c, d, e in scalar_terms:
+            for dof, qa, lo, hi, k_ext, k_flex, width in double_exponentials:
                 q = float(qpos[qa])
-                if double_exponential:          # a, b, c, d, e: lo, hi, k_ext, k_flex, width
-                    exps[0] = -(q - a) / e
-                    exps[1] = (q - b) / e
-                    np.exp(exps, out=exps)
-                    applied[dof] = 0.0 + (c * exps[0] - d * exps[1])
-                else:                           # a, b, c: rest, k, play (dead_band)
-                    x = q - a
-                    beyond = abs(x) - c
-                    beyond = 0.0 if beyond < 0.0 else beyond
-                    sign = 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x
-                    applied[dof] = 0.0 - b * (sign * beyond)
+                exps[0] = -(q - lo) / width
+                exps[1] = (q - hi) / width
+                np.exp(exps, out=exps)
+                applied[dof] = 0.0 + (k_ext * exps[0] - k_flex * exps[1])
+            for dof, qa, rest, stiffness, play in dead_bands:
+                x = float(qpos[qa]) - rest
+                beyond = abs(x) - play
+                beyond = 0.0 if beyond < 0.0 else beyond               # np.maximum(., 0), NaN kept
+                sign = 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x     # np.sign, NaN kept
+                applied[dof] = 0.0 - stiffness * (sign * beyond)
         elif has_nl:
             qfrc[:] = 0.0
             plan.add_passive_moments(qpos, qfrc)
