@@ -129,11 +129,22 @@ class JobPool:
         self.workers = min(worker_count(workers), max(1, max_jobs))
         self._pool = None
         if self.workers > 1:
-            with ctrl_c_deferred():              # every worker started before a Ctrl-C can land
-                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context(),
-                                                 initializer=init_job_worker, initargs=(os.getpid(),))
-                for started in [self._pool.submit(int) for _ in range(self.workers)]:
-                    started.result()
+            pool = None
+            try:
+                with ctrl_c_deferred():          # every worker started before a Ctrl-C can land
+                    pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_pool_context(),
+                                               initializer=init_job_worker, initargs=(os.getpid(),))
+                    for started in [pool.submit(int) for _ in range(self.workers)]:
+                        started.result()
+            except BaseException:
+                # the deferred Ctrl-C lands as the block ends, before any caller holds the pool: a worker
+                # may still be unpickling its start-up state (one worker can run both warm-up jobs), and
+                # left to the interpreter's exit it fails there, with a traceback, once the pool's
+                # semaphores are gone
+                if pool is not None:
+                    kill_pool(pool)
+                raise
+            self._pool = pool
 
     def map(self, fn: Callable, jobs: list) -> list:
         return list(self._pool.map(fn, jobs)) if self._pool else [fn(job) for job in jobs]

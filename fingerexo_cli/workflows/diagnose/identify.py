@@ -219,9 +219,9 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
                        load_cells, effects, n_refine, progress, t_start)
     residual_backup = ctx.residual
     pool = JobPool(workers, max_jobs=n_refine)
-    ev = Evaluator(model, exotendons, fit_trials, heldout_trials, outputs, pool)
     finished = False
     try:
+        ev = Evaluator(model, exotendons, fit_trials, heldout_trials, outputs, pool)
         if _at_noise_floor(nominal, use_heldout, sigma):    # nothing above the noise to explain: no effect can gain
             path = _Path([], [], nominal, [{"step": 1, "best": None, "significant": False, "reason":
                           "the nominal model is at the sensor-noise floor: no effect can gain MIN_GAIN"}], [], [])
