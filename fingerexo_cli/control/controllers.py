@@ -32,6 +32,7 @@ class SensorReadings:
     tension_N: np.ndarray        # exotendon tension sensors
     ref_angle_rad: np.ndarray
     ref_velocity_rad_s: np.ndarray
+    floor_tension_N: np.ndarray | None = None   # what each cable carries with its motor off (its pretension)
 
 
 class DeviceController(ABC):
@@ -57,11 +58,16 @@ class DeviceController(ABC):
         """Joint torques (N m, flexion positive) the device should apply."""
 
     def tensions(self, s: SensorReadings, dt: float) -> np.ndarray:
+        """T = T_floor + argmin_{x >= 0} |R x - (tau - R T_floor)|: the torque asked for, from cables that
+        cannot go below ``min_tension_N`` nor below their pretension (``s.floor_tension_N``), whose torque
+        the other cables then balance (a cable drive's preload is the device's own load, not an assist)."""
         tau = self.torque(s, dt)
         self.history.append(tau)
-        base = self.moment_arm_m @ np.full(self.moment_arm_m.shape[1], self.min_tension_N)
-        extra, _ = nnls(self.moment_arm_m, tau - base)
-        return np.clip(self.min_tension_N + extra, self.min_tension_N, self.max_tension_N)
+        floor = np.full(self.moment_arm_m.shape[1], self.min_tension_N)
+        if s.floor_tension_N is not None:
+            floor = np.maximum(floor, s.floor_tension_N)
+        extra, _ = nnls(self.moment_arm_m, tau - self.moment_arm_m @ floor)
+        return np.clip(floor + extra, self.min_tension_N, self.max_tension_N)
 
 
 class PositionController(DeviceController):

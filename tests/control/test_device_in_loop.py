@@ -27,9 +27,9 @@ from tests.conftest import CONFIGS
 
 # The virtual patient: the default (strapped) model with its design priors, not the values calibrated to
 # the paper's healthy averages. On the calibrated finger (F0 x 2.6, stretched extensors, cable pretension)
-# an error-driven device behind its 10 ms actuator lag cannot hold the finger: with K = 0.2-2 N m/rad it
-# loses MCP within 0.02 s, and with a feedforward of the finger's passive torque at the reference pose
-# (tried, not shipped) PIP or DIP within 0.04-0.54 s (see the README, "Device controllers in the loop").
+# an error-driven device cannot hold the finger: balancing the cables' pretension takes ~70 N of
+# co-contraction, the device is transparent at zero error and the patient's extensors saturate; with
+# K = 0.2-2 N m/rad PIP or MCP leaves the guard at 0.27-0.35 s (see the README, "Device controllers in the loop").
 PRIOR = [f"design.{name}={value}" for name, value in A.Design().as_dict().items() if name in A.DESIGN_BOUNDS]
 DURATION = ["trajectory.duration_s=2.0", "cmc.reserve_joints=[]"] + PRIOR
 DEVICE = ["device.rate_hz=1000", "device.angle_sensor=finger"]

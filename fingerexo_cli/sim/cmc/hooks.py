@@ -99,6 +99,7 @@ class ControllerInLoop:
         self.dt = self.period * self.timestep
         self._steps = 0
         self.target = np.zeros(len(self.ids))          # commanded activation of each exotendon
+        self.passive_N = np.zeros(len(self.ids))       # each exotendon's tension at zero activation
         self.tension_log: list[np.ndarray] = []
         self.time_log: list[float] = []
 
@@ -113,7 +114,8 @@ class ControllerInLoop:
             angle, velocity = q.copy(), w.copy()
         ref_q, ref_w, _ = self.reference.evaluate(t)
         tension = -data.actuator_force[self.ids]
-        return SensorReadings(t, angle, velocity, tension, ref_q[self.ref_index], ref_w[self.ref_index])
+        return SensorReadings(t, angle, velocity, tension, ref_q[self.ref_index], ref_w[self.ref_index],
+                              self.passive_N.copy())
 
     def start(self, data: mujoco.MjData, lin: Linearizer) -> tuple[np.ndarray, np.ndarray]:
         """The first update (t = 0, before the initial equilibrium): the exotendons' QP columns and
@@ -123,11 +125,15 @@ class ControllerInLoop:
         return self.x_pos, self.target
 
     def update(self, t: float, data: mujoco.MjData, lin: Linearizer) -> None:
+        """The command: the activation whose active force adds to the cable's passive force (its
+        pretension, MuJoCo's muscle force at zero activation at the last linearisation) to make the
+        controller's tension, ``a = (T - T_passive) / T_per_unit``."""
+        self.passive_N[:] = np.maximum(-lin.force_at_zero[self.ids], 0.0)
         tension = self.device.tensions(self.sensors(t, data), self.dt)
         self.tension_log.append(tension)
         self.time_log.append(float(t))
         per_unit = -lin.force_per_unit[self.ids]
-        self.target = np.clip(tension / np.maximum(per_unit, 1e-9), 0.0, 1.0)
+        self.target = np.clip((tension - self.passive_N) / np.maximum(per_unit, 1e-9), 0.0, 1.0)
 
     def command(self, data: mujoco.MjData) -> None:
         data.ctrl[self.ids] = self.target

@@ -194,3 +194,24 @@ def test_the_recorded_activations_and_the_loops_own_accounting():
     solved = int(traj.extras["qp_daqp_steps"]) + int(traj.extras["qp_osqp_steps"])
     assert solved >= traj.n
     assert 0 <= int(traj.extras["qp_suboptimal_steps"]) <= traj.n
+
+
+def test_a_device_commands_the_whole_cable_tension_its_pretension_included():
+    """On the default model the exotendons are musculotendon units with passive force (the calibrated
+    cable pretension): the device's tension is the cable's whole
+    tension, so the activation it commands adds only what the pretension lacks, and the cable it wants at
+    its floor carries the pretension alone. A zero-torque device on the held finger (MCP 30, PIP 40 deg; the delivered
+    tension checked after the 10 ms actuator lag has settled): each cable within 2 % of the commanded
+    tension, where a command taken for the active part alone overshoots by the pretension (TFD by 100 %)."""
+    from fingerexo_cli.control import CONTROLLERS
+
+    built, reference = _held_trial(0.1)
+    assert built.model.actuator_gainprm[built.exotendon_ids[0], 0] > 0    # a muscle-type cable
+    device = CONTROLLERS["torque"](torque_Nm=(0.0, 0.0, 0.0), ki=0.0, rate_hz=100.0)
+    traj = run_cmc(built, built.trial.cmc, reference, 0.1, device=device)
+    assert traj.status == "ok", traj.reason
+    commanded = traj.extras["device_tension_N"][-2]          # held from t = 0.08 s on
+    delivered = -traj.actuator_force[-1, built.exotendon_ids]
+    passive = delivered - (-traj.active_force[-1, built.exotendon_ids])
+    assert passive.max() > 5.0                                # the cables do carry a pretension
+    np.testing.assert_allclose(delivered, commanded, rtol=0.02)
