@@ -25,7 +25,11 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
   deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
-                                        [--first-pair K] [--clean-seeds N] [--cases LABEL ...]
+                                        [--first-pair K] [--clean-seeds N] [--cases LABEL ...] [--model MJCF]
+
+``--model``: the base matrix on another model than the virtual rig (e.g. ``models/finger_exo.xml``, the
+calibrated default), with the rig's magnitudes; a case whose location the model lacks (the strap hinges
+of interface compliance on the strapped topology) is left out and said so.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ import json
 import sys
 from pathlib import Path
 
+import mujoco
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
@@ -178,6 +183,7 @@ def main() -> None:
                         "--effects with no names: the clean seeds alone)")
     parser.add_argument("--cases", nargs="*", default=None, help="blocks (b), (d), (e): only the cases with these "
                         "labels (as the tables print them)")
+    parser.add_argument("--model", type=Path, default=None, help="base matrix: this MJCF instead of the virtual rig")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
         console, model = Console(), rig_model()
@@ -197,9 +203,14 @@ def main() -> None:
         if "base" not in args.blocks:
             return
     console = Console()
-    model = rig_model()
+    model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else rig_model()
     exo = exotendons_of(model)
     cases = [c for c in CASES if not args.effects or c.name in args.effects]
+    missing = [c for c in cases if c.location not in c.instance("large").effect.locations(model, exo)]
+    if missing:
+        console.print(f"left out (no such location in {args.model}): "
+                      + ", ".join(f"{c.name}@{c.location}" for c in missing))
+        cases = [c for c in cases if c not in missing]
     magnitudes = ("large",) if args.quick else ("small", "large")
     noises = args.noise or (NOISE_LEVELS_DEG[:1] if args.quick else NOISE_LEVELS_DEG)
     none_seeds = range(3) if args.quick else range(10)
