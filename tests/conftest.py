@@ -1,4 +1,5 @@
-"""Shared fixtures: the repo's models and configs, and the healthy trial (run once per session)."""
+"""Shared fixtures: the repo's models and configs, the healthy trial (run once per session) and the default
+model's exotendon moment arms."""
 
 from __future__ import annotations
 
@@ -25,3 +26,25 @@ def healthy_result():
     from fingerexo_cli.sim.trial import run_trial
 
     return run_trial(load_trial(CONFIGS / "healthy.yaml"))
+
+
+@pytest.fixture(scope="session")
+def moment_arm_m():
+    """The default model's exotendon moment arms R (finger joints x TFD, TFP, TE; flexion positive) at
+    the initial pose, as the device hook (``ControllerInLoop``) reads them."""
+    import mujoco
+    import numpy as np
+
+    from fingerexo_cli.model.build import load_model
+    from fingerexo_cli.names import FINGER_JOINTS
+
+    model = load_model(MODELS / "finger_exo.xml")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    moment = np.zeros((model.nu, model.nv))
+    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
+    ids = [model.actuator(e).id for e in ("TFD", "TFP", "TE")]
+    dofs = [model.jnt_dofadr[model.joint(j).id] for j in FINGER_JOINTS]
+    arms = -moment[np.ix_(ids, dofs)].T
+    assert np.any(arms != 0), "expected the exotendons to have non-zero moment arms about the finger joints"
+    return arms

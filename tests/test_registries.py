@@ -232,19 +232,7 @@ CONTROLLER_GAINS = {"torque": {"torque_Nm": (0.02, 0.01, 0.005)}}
 N_UPDATES, DT = 60, 0.01
 
 
-@pytest.fixture(scope="module")
-def moment_arm_m():
-    """Finger joints x exotendons at the initial pose, flexion positive (as ControllerInLoop reads them)."""
-    model = load_model(MODELS / "finger_exo.xml")
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
-    ids = [model.actuator(e).id for e in EXO]
-    dofs = [model.jnt_dofadr[model.joint(j).id] for j in FINGER_JOINTS]
-    arms = -moment[np.ix_(ids, dofs)].T
-    assert np.any(arms != 0), "expected the exotendons to have non-zero moment arms about the finger joints"
-    return arms
+# moment_arm_m: tests/conftest.py
 
 
 def _readings():
