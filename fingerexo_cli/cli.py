@@ -179,6 +179,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s (0.1-600)", min=0.1, max=600),
           rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz (1-10000, at most the model's "
                                         "simulation rate)", min=1, max=10_000),
+          settle_s: float = typer.Option(0.0, "--settle-s", min=0, max=60, help="seconds the finger first settles "
+                                         "under the first tensions, unrecorded, so the trial starts at rest"),
           list_effects: bool = typer.Option(False, "--list-effects", help="print the effect library and exit")):
     """Write a synthetic measured trial: multisine exotendon tensions, the model (with hidden effects) and noise."""
     from fingerexo_cli.model.effects import parse_effects
@@ -211,7 +213,7 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
     trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
                        effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
-                       load_cell_noise_N=load_cell_noise_n, input_design=input_design)
+                       load_cell_noise_N=load_cell_noise_n, input_design=input_design, settle_s=settle_s)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
     console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
 

@@ -5,6 +5,7 @@ Gaussian sensor noise on the angles. Different seeds give different inputs (fitt
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -85,7 +86,7 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
                path: Path | None = None, effects: list[EffectInstance] | None = None,
                noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
                load_cell_noise_N: float | None = None, input_delay_s: float = 0.0,
-               input_design: str = "multisine") -> MeasuredTrial:
+               input_design: str = "multisine", settle_s: float = 0.0) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
     or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
@@ -94,7 +95,10 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     the hidden slack and friction, plus Gaussian noise of that SD). ``input_delay_s`` delays the tension that
     reaches the model behind the one recorded (a transport delay of the rig: an effect outside the
     library, for the workflow's ``partial`` verdict). ``input_design``: ``multisine`` (the default) or
-    ``staircase`` (levels, holds and speed reversals at two speeds: :func:`staircase`)."""
+    ``staircase`` (levels, holds and speed reversals at two speeds: :func:`staircase`). ``settle_s`` > 0:
+    the finger first settles for that long under the first sample's tensions, unrecorded, so the trial
+    starts at rest (by default it starts from the straight finger, which drops into flexion within
+    0.1 s: a transient that a friction remembers, so a replay from the noisy first sample is biased)."""
     if input_design not in INPUTS:
         raise ValueError(f"input_design {input_design!r}: one of {', '.join(INPUTS)}")
     shape = multisine if input_design == "multisine" else staircase
@@ -104,8 +108,8 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     base = {e: max(BASE_TENSION_N.get(e, 2.0) + held[e] - HOLD_REF_N.get(e, held[e]), MIN_BASE_N) for e in exotendons}
     tension = {e: shape(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
     applied = {e: np.interp(time - input_delay_s, time, v) for e, v in tension.items()} if input_delay_s else tension
-    start = MeasuredTrial(path or Path("synthetic"), time, applied, {}, {})
-    simulated = replay_measured(make_plan(model, exotendons, effects or []), start, exotendons, outputs)
+    simulated = _simulated(make_plan(model, exotendons, effects or []), time, applied, exotendons, outputs,
+                           int(round(settle_s * rate_hz)))
     noise, drift = np.deg2rad(noise_deg), np.deg2rad(drift_deg)
     if noise_cutoff_hz is None and drift == 0:
         angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
@@ -117,3 +121,21 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
         finger = {e: np.maximum(simulated.delivered_N[e] + rng.normal(0.0, load_cell_noise_N, len(time)), 0.0)
                   for e in exotendons}
     return MeasuredTrial(path or Path("synthetic"), time, tension, {}, angles, finger)
+
+
+def _simulated(plan, time: np.ndarray, applied: dict[str, np.ndarray], exotendons: list[str],
+               outputs: list[str] | None, n_settle: int):
+    """The replay of ``applied`` from the straight finger; with ``n_settle`` > 0 samples of the first
+    tensions before it, dropped again (the recorded trial starts where the finger came to rest)."""
+    if n_settle <= 0:
+        return replay_measured(plan, MeasuredTrial(Path("synthetic"), time, applied, {}, {}), exotendons, outputs)
+    dt = time[1] - time[0]
+    long_time = np.r_[time[0] - dt * np.arange(n_settle, 0, -1), time]
+    long = {e: np.r_[np.full(n_settle, v[0]), v] for e, v in applied.items()}
+    sim = replay_measured(plan, MeasuredTrial(Path("synthetic"), long_time, long, {}, {}), exotendons, outputs)
+
+    def recorded(series):
+        return None if series is None else {k: v[n_settle:] for k, v in series.items()}
+
+    return replace(sim, time_s=time, angle_rad=recorded(sim.angle_rad), velocity_rad_s=recorded(sim.velocity_rad_s),
+                   delivered_N=recorded(sim.delivered_N))
