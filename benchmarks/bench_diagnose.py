@@ -29,7 +29,8 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 
 ``--model``: the base matrix on another model than the virtual rig (e.g. ``models/finger_exo.xml``, the
 calibrated default), with the rig's magnitudes; a case whose location the model lacks (the strap hinges
-of interface compliance on the strapped topology) is left out and said so.
+of interface compliance on the strapped topology) is left out and said so. ``--settle-s S``: the base
+matrix's trials start at rest (``synth --settle-s``).
 """
 
 from __future__ import annotations
@@ -184,6 +185,8 @@ def main() -> None:
     parser.add_argument("--cases", nargs="*", default=None, help="blocks (b), (d), (e): only the cases with these "
                         "labels (as the tables print them)")
     parser.add_argument("--model", type=Path, default=None, help="base matrix: this MJCF instead of the virtual rig")
+    parser.add_argument("--settle-s", type=float, default=0.0, help="base matrix: trials start at rest after this "
+                        "settling (synth --settle-s; default 0: from the straight finger)")
     args = parser.parse_args()
     if set(args.blocks) - {"base"}:
         console, model = Console(), rig_model()
@@ -220,19 +223,20 @@ def main() -> None:
         for case in cases:
             for magnitude in magnitudes:
                 for noise in noises:
-                    r = run_matrix_case(model, exo, [case.instance(magnitude)], noise)
+                    r = run_matrix_case(model, exo, [case.instance(magnitude)], noise, settle_s=args.settle_s)
                     r |= {"effect": case.name, "location": case.location, "magnitude": magnitude, "noise_deg": noise,
                           "pass": passes(r, noise)}
                     rows.append(r)
                     bar.advance(task)
         nones = []
         for seed in none_seeds:
-            r = run_matrix_case(model, exo, [], 1.0, seeds=(100 + 3 * seed, 101 + 3 * seed), heldout_seed=102 + 3 * seed)
+            r = run_matrix_case(model, exo, [], 1.0, seeds=(100 + 3 * seed, 101 + 3 * seed), heldout_seed=102 + 3 * seed,
+                                settle_s=args.settle_s)
             nones.append(r)
             bar.advance(task)
-        two = run_matrix_case(model, exo, list(TWO_EFFECTS), 0.2)
+        two = run_matrix_case(model, exo, list(TWO_EFFECTS), 0.2, settle_s=args.settle_s)
         bar.advance(task)
-        timing = run_matrix_case(model, exo, [cases[0].instance("large")], 0.2)
+        timing = run_matrix_case(model, exo, [cases[0].instance("large")], 0.2, settle_s=args.settle_s)
         bar.advance(task)
 
     table = Table(title="identification matrix: right effect and location / curve error / gap shrink")

@@ -106,15 +106,15 @@ def curve_error(fitted: EffectInstance, true: EffectInstance, model: mujoco.MjMo
 def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[EffectInstance], noise_deg: float,
              duration_s: float = 10.0, seeds=FIT_SEEDS, heldout_seed: int = HELDOUT_SEED,
              workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
-             input_delay_s: float = 0.0, input_design: str = "multisine") -> dict:
+             input_delay_s: float = 0.0, input_design: str = "multisine", settle_s: float = 0.0) -> dict:
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed or drifting
-    noise; multisine or staircase inputs), diagnose, and score the result."""
+    noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result."""
     noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s,
-                 input_design=input_design)
+                 input_design=input_design, settle_s=settle_s)
     fit = [synthesize(model, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
     held = [synthesize(model, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
     truth = synthesize(model, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
-                       input_delay_s=input_delay_s, input_design=input_design)
+                       input_delay_s=input_delay_s, input_design=input_design, settle_s=settle_s)
     start = time.perf_counter()
     d = diagnose(model, exotendons, fit, held, workers=workers)
     wall = time.perf_counter() - start
