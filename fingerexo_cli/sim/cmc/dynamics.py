@@ -217,12 +217,56 @@ class Linearizer:
 
 
 def tendons_crossing(model: mujoco.MjModel, dofs) -> np.ndarray:
-    """Per tendon: True where its path crosses one of ``dofs`` (the dof is in the structural sparsity of
-    its Jacobian, MuJoCo's ``ten_J_colind``: the dofs of the chains its path spans). A tendon that
-    crosses none has a length, and moment arms, independent of those dofs' positions."""
-    dofs = np.asarray(dofs, int)
-    return np.array([np.isin(model.ten_J_colind[model.ten_J_rowadr[i]:model.ten_J_rowadr[i] + model.ten_J_rownnz[i]],
-                             dofs).any() for i in range(model.ntendon)], dtype=bool)
+    """Per tendon: True where its length can depend on one of ``dofs``.
+
+    Derived from the kinematic tree, which every MuJoCo release defines the same way: a fixed
+    tendon's length is a sum over its joints, so it depends on their dofs only; a spatial tendon's
+    length is a function of the world positions of its path's sites and wrapping geoms (and side
+    sites), and a point on body b moves with every dof on the chain from the world to b. So a spatial
+    tendon crosses the union of its path bodies' ancestor dofs. This is conservative (a tendon whose
+    sites all lie on one body still "crosses" the dofs above that body, as its Jacobian's structural
+    sparsity does in MuJoCo 4.0), never optimistic: a tendon reported as crossing none of ``dofs`` has
+    a length, and moment arms, independent of those dofs' positions. (MuJoCo's own structural sparsity
+    of the tendon Jacobian, ``ten_J_colind``, changed meaning in 4.1 and is not read here.)"""
+    wanted = np.zeros(model.nv, dtype=bool)
+    wanted[np.asarray(dofs, int)] = True
+    ancestors = _ancestor_dofs(model)
+    crossing = np.zeros(model.ntendon, dtype=bool)
+    for i in range(model.ntendon):
+        adr, num = int(model.tendon_adr[i]), int(model.tendon_num[i])
+        spans = np.zeros(model.nv, dtype=bool)
+        for w in range(adr, adr + num):
+            kind, obj = int(model.wrap_type[w]), int(model.wrap_objid[w])
+            if kind == int(mujoco.mjtWrap.mjWRAP_JOINT):
+                j = obj
+                spans[model.jnt_dofadr[j]:model.jnt_dofadr[j] + _joint_dofs(model.jnt_type[j])] = True
+            elif kind == int(mujoco.mjtWrap.mjWRAP_SITE):
+                spans |= ancestors[model.site_bodyid[obj]]
+            elif kind not in _NO_OBJECT and obj >= 0:     # a wrapping geom (sphere, cylinder, ...)
+                spans |= ancestors[model.geom_bodyid[obj]]
+                side = int(round(model.wrap_prm[w]))     # its side site, -1 where none
+                if 0 <= side < model.nsite:
+                    spans |= ancestors[model.site_bodyid[side]]
+        crossing[i] = bool((spans & wanted).any())
+    return crossing
+
+
+_NO_OBJECT = (int(mujoco.mjtWrap.mjWRAP_NONE), int(mujoco.mjtWrap.mjWRAP_PULLEY))
+
+
+def _joint_dofs(joint_type: int) -> int:
+    return {int(mujoco.mjtJoint.mjJNT_FREE): 6, int(mujoco.mjtJoint.mjJNT_BALL): 3}.get(int(joint_type), 1)
+
+
+def _ancestor_dofs(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody, nv) bool: row b marks every dof on the chain from the world to body b (b's own included)."""
+    out = np.zeros((model.nbody, model.nv), dtype=bool)
+    for b in range(1, model.nbody):           # parents come before their children in MuJoCo's body order
+        out[b] = out[model.body_parentid[b]]
+        adr, num = int(model.body_dofadr[b]), int(model.body_dofnum[b])
+        if num > 0 and adr >= 0:
+            out[b, adr:adr + num] = True
+    return out
 
 
 def without_tendons(model: mujoco.MjModel, dropped: np.ndarray) -> mujoco.MjModel:

@@ -1,6 +1,7 @@
 """The CMC's linearisation is MuJoCo's own dynamics; the activation inversion reaches its target."""
 
 import mujoco
+import pytest
 import numpy as np
 
 from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
@@ -120,3 +121,45 @@ def test_stiffness_columns_without_the_tendons_that_cross_none_of_their_dofs_are
     np.testing.assert_allclose(reduced.stiffness, full.stiffness, rtol=0, atol=1e-7 * np.abs(full.stiffness).max())
     np.testing.assert_allclose(reduced.qacc_per_unit, full.qacc_per_unit, rtol=1e-6, atol=0)
     assert list(model.tendon_num) == [3, 3, 2]          # the trial's own model is untouched
+
+
+def _tendon_jacobian_support(model: mujoco.MjModel, n_poses: int, seed: int) -> np.ndarray:
+    """(ntendon, nv) bool: where the tendon Jacobian's value is non-zero at any of ``n_poses`` random
+    poses inside the joints' ranges."""
+    rng = np.random.default_rng(seed)
+    data = mujoco.MjData(model)
+    support = np.zeros((model.ntendon, model.nv), dtype=bool)
+    dense = np.zeros((model.ntendon, model.nv))
+    for _ in range(n_poses):
+        mujoco.mj_resetData(model, data)
+        for j in range(model.njnt):
+            if model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                lo, hi = model.jnt_range[j] if model.jnt_limited[j] else (-0.5, 0.5)
+                data.qpos[model.jnt_qposadr[j]] = rng.uniform(lo, hi)
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mju_sparse2dense(dense, data.ten_J, model.ten_J_rownnz, model.ten_J_rowadr, model.ten_J_colind)
+        support |= np.abs(dense) > 0
+    return support
+
+
+@pytest.mark.parametrize("source", ["two_fingers", "finger_exo", "myohand"])
+def test_a_tendon_said_to_cross_none_of_a_dofs_has_no_moment_arm_about_it_at_any_pose(source):
+    """Never optimistic: wherever the tendon Jacobian is non-zero at some pose, the tendon is reported
+    as crossing that dof (asked one dof at a time), on every MuJoCo release the package accepts."""
+    from fingerexo_cli.sim.cmc.dynamics import tendons_crossing
+    from tests.conftest import MODELS, shared_path
+
+    if source == "two_fingers":
+        model = mujoco.MjModel.from_xml_string(TWO_FINGERS)
+    elif source == "finger_exo":
+        model = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
+    else:
+        model = mujoco.MjModel.from_xml_path(str(shared_path("external", "myo_sim", "hand", "myohand.xml")))
+    support = _tendon_jacobian_support(model, n_poses=6, seed=0)
+    crossing = np.stack([tendons_crossing(model, [dof]) for dof in range(model.nv)], axis=1)
+    missed = support & ~crossing
+    assert not missed.any(), [(model.tendon(t).name, int(d)) for t, d in zip(*np.nonzero(missed))][:5]
+    # and it is not vacuous: some tendon crosses some dof, and (on the hands) some tendon crosses not all
+    assert crossing.any()
+    if source != "finger_exo":
+        assert not crossing.all()
