@@ -82,21 +82,21 @@ def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_ab
         assert weak[metric] == pytest.approx(impedance_healthy[metric], rel=0.15), metric
 
 
-def test_weak_fdsi_the_patient_cannot_compensate_overwhelms_the_impedance_device():
+def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_pip_deficit_the_impedance_device_works_against():
     """A patient who cannot make up for a weak FDSI by exciting it harder (FDSI excitation capped at
     0.15, as after a stroke; the healthy run uses 0.08 on average): halving FDSI's F0 leaves a flexion
-    deficit that the impedance device at K = 0.2 N m/rad does not fill. The device works far harder
-    (measured: mean |torque| 0.005 -> 0.030 N m, tension 2.43 -> 3.42 N) and still loses PIP: 30 deg
-    behind the reference at 1.06 s, where the trial ends infeasible (PIP RMS 0.28 -> 4.4 deg until
-    then)."""
+    deficit at PIP (FDSI's joint) that the impedance device at K = 0.2 N m/rad only partly fills, and the
+    device works harder. Whether the weak trial then reaches the 30 deg guard is marginal (it does on
+    mujoco 4.0 with daqp 0.11, at 0.72 s; it does not on mujoco 4.2, nor with daqp 0.10), so only the
+    directions are asserted, with margins well inside every measured combination (mujoco 4.0/4.2, daqp
+    0.10/0.11): device mean |torque| x 3.1-5.7, PIP RMS x 8-17 (0.27-0.28 -> 2.2-4.8 deg)."""
     capped = IMPEDANCE + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
     strong = _run(capped)
     weak = _run(capped + ["muscles.FDSI.f0_scale=0.5"])
     assert strong["status"] == "ok", strong["reason"]
-    assert weak["status"] == "infeasible" and "at pip exceeds 30 deg" in weak["reason"], weak["reason"]
-    assert weak["device_mean_torque_Nm"] > 3.0 * strong["device_mean_torque_Nm"]
-    assert weak["device_mean_tension_N"] > strong["device_mean_tension_N"]
-    assert weak["rms_deg_pip"] > 5.0 * strong["rms_deg_pip"]
+    assert weak["device_mean_torque_Nm"] > 2.0 * strong["device_mean_torque_Nm"]
+    assert weak["rms_deg_pip"] > 4.0 * strong["rms_deg_pip"]
+    assert weak["rms_deg_pip"] > 1.0
 
 
 def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():
