@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import mujoco
@@ -46,11 +45,10 @@ from rich.progress import Progress
 from rich.table import Table
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))       # the matrix is test support code (tests/support), not the package's
 
-from fingerexo_cli.model.effects import EffectInstance  # noqa: E402
-from fingerexo_cli.workflows.diagnose.run import exotendons_of  # noqa: E402
-from tests.support.matrix import CASES, NOISE_LEVELS_DEG, passes, rig_model, run_matrix_case  # noqa: E402
+from fingerexo_cli.model.effects import EffectInstance
+from fingerexo_cli.workflows.diagnose.run import exotendons_of
+from fingerexo_cli.workflows.diagnose.matrix import CASES, NOISE_LEVELS_DEG, passes, rig_model, run_matrix_case
 TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 1.0}),
                EffectInstance("cable_slack", "TE", {"slack_N": 0.5}))
 

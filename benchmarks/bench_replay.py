@@ -26,12 +26,11 @@ from rich.console import Console
 from rich.table import Table
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from fingerexo_cli.model.effects import Plan, make_plan  # noqa: E402
-from fingerexo_cli.workflows.diagnose import replay  # noqa: E402
-from fingerexo_cli.workflows.diagnose.synth import synthesize  # noqa: E402
-from tests.support.matrix import CASES, rig_model  # noqa: E402
+from fingerexo_cli.model.effects import Plan, make_plan
+from fingerexo_cli.workflows.diagnose import replay
+from fingerexo_cli.workflows.diagnose.synth import synthesize
+from fingerexo_cli.workflows.diagnose.matrix import CASES, rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 

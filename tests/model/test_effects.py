@@ -6,13 +6,13 @@ import pytest
 
 from fingerexo_cli.model.augment import PassiveEffects, listed_effects, write_augmented
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance, make_plan, parse_effects
-from tests.support.matrix import CASES
+from fingerexo_cli.workflows.diagnose.matrix import CASES
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
 from fingerexo_cli.workflows.diagnose.screen import context_from_trials, screen
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.model.build import load_model
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 from tests.conftest import MODELS
 
 EXO = ["TFD", "TFP", "TE"]

@@ -8,7 +8,7 @@ from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.evaluate import Evaluator, residuals, residuals_and_rms
 from fingerexo_cli.workflows.diagnose.identify import refine, refine_jointly
 from fingerexo_cli.workflows.diagnose.synth import synthesize
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 OUTPUTS = ["mcp", "pip", "dip"]

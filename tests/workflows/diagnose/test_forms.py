@@ -21,7 +21,7 @@ from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
 from fingerexo_cli.workflows.diagnose.screen import context_from_trials
 from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
 from fingerexo_cli.workflows.diagnose.synth import synthesize
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 DURATION_S = 4.0

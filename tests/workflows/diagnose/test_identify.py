@@ -10,7 +10,7 @@ import pytest
 
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance
 from fingerexo_cli.workflows.diagnose.identify import diagnose
-from tests.support.matrix import CASE_BY_NAME, CASES, CURVE_TOLERANCE, GAP_SHRINK, rig_model, run_matrix_case
+from fingerexo_cli.workflows.diagnose.matrix import CASE_BY_NAME, CASES, CURVE_TOLERANCE, GAP_SHRINK, rig_model, run_matrix_case
 from fingerexo_cli.io.measured import write_measured
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.model.anatomy import Design

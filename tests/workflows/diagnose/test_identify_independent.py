@@ -19,7 +19,7 @@ from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.workflows.diagnose.identify import diagnose, residuals
 from fingerexo_cli.workflows.diagnose.synth import synthesize
-from tests.support.matrix import FIT_SEEDS, GAP_SHRINK, HELDOUT_SEED
+from fingerexo_cli.workflows.diagnose.matrix import FIT_SEEDS, GAP_SHRINK, HELDOUT_SEED
 
 EXO = ["TFD", "TFP", "TE"]
 DURATION_S = 4.0

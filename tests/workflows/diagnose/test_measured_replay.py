@@ -80,7 +80,7 @@ def test_synth_command_writes_a_file_that_reads_back(tmp_path, model):
 def test_the_synthetic_inputs_reference_is_the_rigs_holding_tension():
     """synth.HOLD_REF_N is what holding_tensions gives on the prior-design rig, so synthetic trials on the
     rig keep the inputs the identification matrix was sized with."""
-    from tests.support.matrix import rig_model
+    from fingerexo_cli.workflows.diagnose.matrix import rig_model
     from fingerexo_cli.workflows.diagnose.synth import HOLD_REF_N, holding_tensions
 
     held = holding_tensions(rig_model(), list(HOLD_REF_N))

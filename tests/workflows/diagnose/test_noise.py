@@ -9,7 +9,7 @@ import pytest
 
 from fingerexo_cli.workflows.diagnose import noise as N
 from fingerexo_cli.workflows.diagnose.screen import robust_noise_sd
-from tests.support.matrix import rig_model, run_matrix_case
+from fingerexo_cli.workflows.diagnose.matrix import rig_model, run_matrix_case
 
 EXO = ["TFD", "TFP", "TE"]
 RATE_HZ = 100.0

@@ -6,7 +6,7 @@ import pytest
 from fingerexo_cli.model.effects import EffectInstance, make_plan
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
 from fingerexo_cli.workflows.diagnose.synth import synthesize
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 STIFFNESS = EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.015, "k_flex_Nm": 0.015, "width_rad": 0.3})

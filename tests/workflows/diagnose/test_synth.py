@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fingerexo_cli.workflows.diagnose.synth import HOLD_S, RAMP_S, staircase, synthesize
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 

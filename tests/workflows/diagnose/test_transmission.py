@@ -15,7 +15,7 @@ from fingerexo_cli.io.measured import read_measured, write_measured
 from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.workflows.diagnose.transmission import delivered, fit_transmission
-from tests.support.matrix import rig_model
+from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
 CAPSTAN = [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.6})]

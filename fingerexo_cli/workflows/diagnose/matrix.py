@@ -1,6 +1,6 @@
 """The identification matrix: every effect of the library, hidden at two magnitudes in synthetic trials
 at two sensor-noise levels, then diagnosed; used by the tests (a representative part) and by
-``benchmarks/bench_diagnose.py`` (all of it).
+``benchmarks/bench_diagnose.py`` (all of it); part of the package so that both import it as a module.
 
 A case passes when ``diagnose`` names the right effect at the right location, the fitted effect's
 curve (torque-angle, torque-velocity, force-tension or its parameter) is within CURVE_TOLERANCE RMS of
@@ -19,7 +19,9 @@ import mujoco
 import numpy as np
 from scipy.signal import savgol_filter
 
+from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.effects import EffectInstance, family_of
+from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.workflows.diagnose.identify import diagnose, residuals
 from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
 from fingerexo_cli.io.measured import MeasuredTrial
@@ -37,9 +39,6 @@ def rig_model() -> mujoco.MjModel:
     (``anatomy.Design`` before calibration), whose finger 1-2 N cable tensions move through its range and
     whose links rock on strap hinges (interface compliance). The calibrated default model is 10x more
     loaded; the matrix's magnitudes and inputs are not sized for it (README, "Discrepancy workflow")."""
-    from fingerexo_cli.model import anatomy
-    from fingerexo_cli.model.generate import exo_model_text
-
     return mujoco.MjModel.from_xml_string(exo_model_text(anatomy.Design(topology="rocking")))
 
 
