@@ -29,9 +29,11 @@ err_console = Console(stderr=True)
 
 def _print_version(value: bool) -> None:
     if value:
-        from importlib import metadata
+        from fingerexo_cli.io.store import package_versions
 
-        console.print(f"fingerexo {metadata.version('fingerexo')}", markup=False, highlight=False)
+        versions = package_versions()
+        typer.echo(f"fingerexo {versions.pop('fingerexo')}")
+        typer.echo("  " + "  ".join(f"{name} {v}" for name, v in versions.items()))
         raise typer.Exit()
 
 

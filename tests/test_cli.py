@@ -30,7 +30,7 @@ def test_run_writes_parquet_h5_and_manifest(tmp_path):
         assert f["q_rad"].shape[0] == f["time_s"].shape[0] == 50
         assert json.loads(f["force_N"].attrs["columns"])[:4] == ["FDSI", "FDPI", "EDCI", "EIP"]
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["spec"]["trajectory"]["duration_s"] == 0.5 and "mujoco" in manifest["versions"]
+    assert manifest["spec"]["trajectory"]["duration_s"] == 0.5 and all(name in manifest["versions"] for name in ("mujoco", "numpy", "scipy", "daqp", "osqp"))
 
 
 @pytest.mark.parametrize("content, field", [
@@ -72,7 +72,10 @@ def test_version_is_the_installed_packages():
     from importlib import metadata
 
     result = runner.invoke(app, ["--version"])
-    assert result.exit_code == 0 and result.output.strip() == f"fingerexo {metadata.version('fingerexo')}"
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 0 and lines[0] == f"fingerexo {metadata.version('fingerexo')}"
+    for name in ("mujoco", "numpy", "scipy", "daqp", "osqp"):
+        assert f"{name} {metadata.version(name)}" in lines[1], name
 
 
 def test_the_python_api_names_the_libraries_behind_the_commands():

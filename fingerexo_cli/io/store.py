@@ -30,7 +30,8 @@ LOCK_FILE = ".fingerexo.lock"
 HOLDER_FILE = ".fingerexo.lock.json"
 DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.EIO)
 
-PACKAGES = ("fingerexo", "mujoco", "numpy", "scipy", "osqp", "qpsolvers", "pandas", "pyarrow", "h5py", "pydantic")
+PACKAGES = ("fingerexo", "mujoco", "numpy", "scipy", "daqp", "osqp", "qpsolvers", "pandas", "pyarrow", "h5py",
+            "pydantic")
 
 
 def package_versions() -> dict[str, str]:
