@@ -59,7 +59,7 @@
       <site name="TE_proxph_in" pos="0.0004625419 -0.01179124 0.002728309" class="exo_pt"/>
       <site name="TE_pulley_proxph_side" pos="0.002751727 -0.0258212 0.01803268" class="wrapside"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
-        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.00148257" springref="0.293205"/>
+        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.260018" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
@@ -93,7 +93,7 @@
           <site name="TE_proxph_out" pos="-0.0001024021 0.0003309845 0.001969762" class="exo_pt"/>
         </body>
         <body name="midph" pos="0.007517 -0.041273 0.007326">
-          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0289166" damping="0.000430193" springref="0"/>
+          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0289166" damping="0.000688645" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
@@ -123,7 +123,7 @@
             <site name="TE_midph_out" pos="0.0005435283 0.0001667838 0.001917488" class="exo_pt"/>
           </body>
           <body name="distph" pos="0.003333 -0.024888 0.00122">
-            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0183501" damping="0.000102272" springref="0"/>
+            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0183501" damping="0.00044041" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
             <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>

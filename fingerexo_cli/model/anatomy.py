@@ -49,6 +49,29 @@ FINGER_JOINTS: tuple[JointSpec, ...] = (
               (0.978977, 0.076906, -0.188915), (0.0, 90.0)),            # [HZ] 2DIP
 )
 
+# Range ends [ASSUMED sizing of MuJoCo's soft joint limit]. A finger joint's range end is a stiff passive
+# moment of capsule and ligaments (OpenSim models it as a CoordinateLimitForce; sources, "Plausibility
+# references"), not a give-way stop. MuJoCo's limit is a soft constraint whose stiffness is set in
+# acceleration space: at impedance d, time constant tc and damping ratio zeta a torque tau held at the
+# stop sinks it by r = tau (1 - d) (tc zeta)^2 / (I d) (MuJoCo documentation, "Computation: soft
+# constraints"), i.e. a torsional stiffness K = I d / ((1 - d) (tc zeta)^2). With MuJoCo's defaults (tc =
+# 0.02 s, d <= 0.95) that is 0.03 N m/rad at DIP (I = 5.7e-7 kg m^2): the cables' pretension pushed DIP
+# 60 deg past its range. Here: tc = 2 ms, twice the 1 ms time step (MuJoCo's lowest stable value),
+# zeta = 2 (an overdamped stop that does not chatter), d up to 0.9999 (MuJoCo's largest impedance), giving
+# K = I x 6.25e8: ~360 N m/rad at DIP, ~4000 at PIP, ~35000 at MCP; a flexor torque of 1 N m is held
+# within 0.2 deg of the range end.
+JOINT_LIMIT_SOLREF = (0.002, 2.0)                  # timeconst s, damping ratio
+JOINT_LIMIT_SOLIMP = (0.99, 0.9999, 0.001, 0.5, 2.0)  # dmin, dmax, width rad, midpoint, power
+# Joint armature [ASSUMED, numerical]: the phalanges' own inertia (1e-7..1e-5 kg m^2, [WU]) at a 1 ms step
+# makes the finger at its stops under full flexor excitation chatter at 100-200 rad/s (stops that hold
+# 0.1 deg statically swing 13-19 deg past the range). An armature on every finger joint removes it:
+# ``benchmarks/bench_limits.py`` steps every shipped model to full excitation with armatures of 0 to
+# 1e-4 kg m^2 (the joint damping sized with each, below); from 2e-6 up each settles within 0.05 deg of
+# its stops, and the abrupt step's overshoot falls to <= 5 deg from 1e-5, the value here: 1/10 of
+# MyoHand's 1e-4 [MH] (sources §1.5). Its torque in the paper's motions is negligible: 1e-5 x
+# (2 pi 0.25 Hz)^2 x 0.65 rad = 1.6e-5 N m at the healthy trial's peak acceleration.
+JOINT_ARMATURE_KGM2 = 1.0e-5
+
 # Distal phalanx length [WU] (An 1983) along the fingertip direction of [MH] (0.002, -0.018, 0).
 DISTAL_LENGTH_M = 0.0197
 FINGERTIP_DIRECTION = (0.002, -0.018, 0.0)
@@ -83,19 +106,20 @@ FLEXOR_MOMENT_ARM_MM = {"mcp": 9.6, "pip": 5.9, "dip": 4.7}
 JOINT_INERTIA_KGM2 = {"mcp": 5.6e-5, "pip": 6.4e-6, "dip": 5.7e-7}
 
 
-def passive_joint_table(pip_dip_stiffness_scale: float = 1.0,
-                        damping_ratio: float = DAMPING_RATIO) -> dict[str, dict[str, float]]:
+def passive_joint_table(pip_dip_stiffness_scale: float = 1.0, damping_ratio: float = DAMPING_RATIO,
+                        armature_kgm2: float = JOINT_ARMATURE_KGM2) -> dict[str, dict[str, float]]:
     """Linear passive stiffness K (N m/rad), damping B (N m s/rad) and spring reference (deg).
 
     K_MCP is measured [PMC7775510]; K_PIP, K_DIP = K_MCP (r_j / r_MCP)^2 with r the mean flexor moment
     arm ([ASSUMED] scaling, sources §2); B = 2 zeta sqrt(K I) with I the joint inertia of the extended
-    finger and zeta = 0.5 ([ASSUMED], sources §2 gives B_MCP ~ 0.8e-3 to 3.3e-3).
+    finger plus the joint's armature (so that the armature leaves the damping ratio as sourced) and
+    zeta = 0.5 ([ASSUMED], sources §2 gives B_MCP ~ 0.8e-3 to 3.3e-3).
     """
     table = {}
     for joint in FINGER_JOINT_NAMES:
         ratio = FLEXOR_MOMENT_ARM_MM[joint] / FLEXOR_MOMENT_ARM_MM["mcp"]
         stiffness = MCP_STIFFNESS_NM_PER_RAD * ratio**2 * (pip_dip_stiffness_scale if joint != "mcp" else 1.0)
-        damping = 2.0 * damping_ratio * np.sqrt(stiffness * JOINT_INERTIA_KGM2[joint])
+        damping = 2.0 * damping_ratio * np.sqrt(stiffness * (JOINT_INERTIA_KGM2[joint] + armature_kgm2))
         springref = MCP_SPRINGREF_DEG if joint == "mcp" else PIP_DIP_SPRINGREF_DEG
         table[joint] = {"stiffness": stiffness, "damping": damping, "springref_deg": springref}
     return table

@@ -279,7 +279,9 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, design: A.Design, force
         lines = [f'{indent}<body name="{seg}" pos="{_v(joint.pos_m)}">',
                  f'{indent}  <joint name="{joint.name}" type="hinge" axis="{_v(geo.axis[seg])}" '
                  f'range="{lo:.6g} {hi:.6g}" stiffness="{prm["stiffness"]:.6g}" '
-                 f'damping="{prm["damping"]:.6g}" springref="{np.deg2rad(prm["springref_deg"]):.6g}"/>',
+                 f'damping="{prm["damping"]:.6g}" springref="{np.deg2rad(prm["springref_deg"]):.6g}" '
+                 f'armature="{A.JOINT_ARMATURE_KGM2:.6g}" '
+                 f'solreflimit="{_v(A.JOINT_LIMIT_SOLREF)}" solimplimit="{_v(A.JOINT_LIMIT_SOLIMP)}"/>',
                  f'{indent}  {_segment_inertial(seg, geo)}',
                  f'{indent}  <geom name="{seg}_bone" type="capsule" fromto="0 0 0 {_v(0.95 * geo.length[seg] * u)}" '
                  f'size="{0.0085 - 0.0012 * i:.4g}" class="bone"/>']

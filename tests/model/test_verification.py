@@ -77,11 +77,12 @@ def test_relaxed_rest_posture_in_young_adult_range():
 
 @pytest.mark.xfail(strict=True, reason="the calibrated finger (PIP stiffness x 1.95 about a 0 deg rest angle "
                    "[ASSUMED], extensor slack lengths 86 % of the way to Holzbaur's, wrist flexed 10 deg) rests "
-                   "palm down with PIP at its extension limit (-0.4 deg; 9 deg without gravity), where a relaxed "
-                   "finger rests flexed (the prior design: 24 deg)")
-def test_relaxed_pip_rests_flexed():
+                   "palm down with PIP at 1.1 deg, just inside its extension stop, where a relaxed finger rests "
+                   "flexed at every joint (Lee & Jung 2014: PIP the most flexed); the prior design: 24 deg")
+def test_relaxed_finger_rests_flexed_at_every_joint():
     model = mujoco.MjModel.from_xml_path(str(MODELS / "finger.xml"))
-    assert relaxed_posture_deg(model, gravity=True)["pip"] > 0
+    posture = relaxed_posture_deg(model, gravity=True)
+    assert all(posture[j] >= 5.0 for j in ("mcp", "pip", "dip")), posture
 
 
 def test_passive_system_conserves_energy_without_damping(model):
