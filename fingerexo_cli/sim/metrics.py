@@ -13,6 +13,10 @@
 * device sizing per exotendon: peak tension, excursion, peak speed, peak power, positive work;
 * ``peak_spring_force_N_<k>``: peak |spring force| of k1-k4;
 * ``bound_active_frac_<act>``: fraction of time an excitation bound other than [0, 1] binds;
+* range stops, per summarised joint: ``limit_torque_share_<joint>`` = sum |tau_stop| / sum (|tau_stop| +
+  |tau_actuators|) over the trial (0: the actuators carried the motion; near 1: a stop held the joint),
+  ``past_range_deg_<joint>`` the farthest the joint went past its range; ``limit_torque_share`` and
+  ``max_past_range_deg`` the largest of them (a result held up by a stop is visible);
 * :func:`effort_metrics`: the device's effort (exotendon work, peak power, mean total tension) and the
   patient's (mean excitation of the other muscles), :mod:`fingerexo_cli.control.measures`;
 * :func:`device_metrics`: with a device controller, its mean commanded torque and mean stiffness.
@@ -20,6 +24,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from fingerexo_cli.control.measures import effort
@@ -45,6 +50,8 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     out["finger_angle_error_deg"] = float(np.mean(rms[summarised])) if summarised else float("nan")
     # the worst tracked joint: a mean over many joints (a hand's) can hide one that tracks badly
     out["worst_joint_rms_deg"] = float(np.max(rms[summarised])) if summarised else float("nan")
+
+    out.update(limit_metrics(built, traj, [traj.tracked[i] for i in summarised]))
 
     exo = [j for j in EXO_JOINTS if j in built.joint_names]
     if exo:
@@ -124,6 +131,30 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     for name, tid in built.spring_tendon_ids.items():
         force = replayed["tendon_tension_N"][:, tid]
         out[f"peak_spring_force_N_{name}"] = float(np.abs(force).max()) if traj.n else float("nan")
+    return out
+
+
+def limit_metrics(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dict[str, float]:
+    """How much of each joint's motion its range stops carried, and how far past its range it went."""
+    m = built.model
+    out: dict[str, float] = {}
+    shares, past = [], []
+    for j in joints:
+        jid = m.joint(j).id
+        if not m.jnt_limited[jid] or m.jnt_type[jid] < int(mujoco.mjtJoint.mjJNT_SLIDE):
+            continue
+        dof, adr = built.joint_dof(j), built.joint_qpos(j)
+        stop = np.abs(traj.qfrc_limit[:, dof]).sum()
+        total = stop + np.abs(traj.qfrc_actuator[:, dof]).sum()
+        lo, hi = m.jnt_range[jid]
+        beyond = np.maximum(lo - traj.qpos[:, adr], traj.qpos[:, adr] - hi)
+        out[f"limit_torque_share_{j}"] = (float(stop / total) if total > 0 else 0.0) if traj.n else float("nan")
+        out[f"past_range_deg_{j}"] = float(np.rad2deg(max(beyond.max(), 0.0))) if traj.n else float("nan")
+        shares.append(out[f"limit_torque_share_{j}"])
+        past.append(out[f"past_range_deg_{j}"])
+    if shares:
+        out["limit_torque_share"] = float(np.max(shares))
+        out["max_past_range_deg"] = float(np.max(past))
     return out
 
 

@@ -104,7 +104,8 @@ def fiber_length_m(m: mujoco.MjModel, ids: np.ndarray, actuator_length_m: np.nda
 
 def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):
     """Time series for HDF5: time; q and q_ref per tracked joint; excitation, activation, force per
-    actuator; reserve torques; joint reaction forces; spring forces."""
+    actuator; reserve torques; the range stops' torque per tracked joint; joint reaction forces; spring
+    forces."""
     m = built.model
     muscles = built.muscle_ids
     names = [built.actuator_names[i] for i in muscles]
@@ -119,11 +120,12 @@ def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: li
         "force_N": built.output(traj.actuator_force, pulling_ids),
         "active_force_N": built.output(traj.active_force, pulling_ids),
         "reserve_torque_Nm": traj.actuator_force[:, built.reserve_ids] * m.actuator_gear[built.reserve_ids, 0],
+        "limit_torque_Nm": traj.qfrc_limit[:, traj.tracked_dof],
     }
     attrs = {"q_rad": traj.tracked, "q_ref_rad": traj.tracked, "excitation": names, "activation": names,
              "force_N": [built.actuator_names[i] for i in pulling_ids],
              "active_force_N": [built.actuator_names[i] for i in pulling_ids],
-             "reserve_torque_Nm": built.reserve_joint}
+             "reserve_torque_Nm": built.reserve_joint, "limit_torque_Nm": traj.tracked}
     if turning_ids.size:                      # joint actuators (motors): torque, N m
         series["torque_Nm"] = built.output(traj.actuator_force, turning_ids)
         attrs["torque_Nm"] = [built.actuator_names[i] for i in turning_ids]

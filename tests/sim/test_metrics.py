@@ -22,7 +22,7 @@ def _trajectory(built, tracked):
     traj = Trajectory(
         time_s=np.arange(N) * 0.01, qpos=np.zeros((N, m.nq)), qvel=np.zeros((N, m.nv)), act=np.zeros((N, m.na)),
         ctrl=np.zeros((N, m.nu)), actuator_force=np.zeros((N, m.nu)), active_force=np.zeros((N, m.nu)),
-        activation=np.zeros((N, m.nu)), qfrc_actuator=np.zeros((N, m.nv)), qacc_error=np.zeros((N, len(tracked))),
+        activation=np.zeros((N, m.nu)), qfrc_actuator=np.zeros((N, m.nv)), qfrc_limit=np.zeros((N, m.nv)), qacc_error=np.zeros((N, len(tracked))),
         q_ref=np.zeros((N, len(tracked))), tracked=list(tracked),
         tracked_dof=np.array([built.joint_dof(j) for j in tracked]), tracked_qpos=qadr,
         primary=[j for j in tracked if j in JOINTS], bound_active=np.zeros((N, m.nu), dtype=bool))

@@ -155,3 +155,21 @@ def test_a_trial_the_reserves_tracked_is_reserve_limited_not_ok():
     lenient = run_trial(load_trial(CONFIGS / "healthy.yaml", overrides + [
         f"cmc.max_reserve_ratio={2 * weak['reserve_ratio']}"]), want_series=False).metrics
     assert lenient["status"] == "ok" and lenient["reserve_ratio"] == pytest.approx(weak["reserve_ratio"])
+
+
+def test_the_healthy_motion_is_carried_by_the_actuators_not_the_stops(healthy_result):
+    """The healthy reference stays inside every range: the stops carry (almost) none of it."""
+    m = healthy_result.metrics
+    assert m["limit_torque_share"] < 0.02 and m["max_past_range_deg"] < 1.0
+    assert healthy_result.attrs["limit_torque_Nm"] == ["mcp", "pip", "dip"]
+    assert healthy_result.series["limit_torque_Nm"].shape == healthy_result.series["q_rad"].shape
+
+
+def test_a_reference_past_the_range_is_held_by_the_stop_and_says_so():
+    """MCP asked to flex to 100 deg on a 90 deg joint: the stop holds it (within 5 deg of its range) and
+    the metrics show the stop carrying a visible share of MCP's torque, where the healthy trial's is ~0."""
+    past = _trial(overrides=["trajectory.duration_s=2.0", "trajectory.joints.mcp.amplitude_deg=50",
+                             "cmc.error_limit_deg=45"])
+    assert past["max_past_range_deg"] <= 5.0
+    assert past["past_range_deg_mcp"] > 0.0
+    assert past["limit_torque_share_mcp"] > 0.05

@@ -45,6 +45,7 @@ class Trajectory:
     active_force: np.ndarray        # gain * activation (MuJoCo sign)
     activation: np.ndarray          # per actuator: activation, or control for actuators without a state
     qfrc_actuator: np.ndarray       # net actuator generalised force per dof (N m)
+    qfrc_limit: np.ndarray          # generalised force of the joint-range stops per dof (N m)
     qacc_error: np.ndarray          # QP acceleration error per tracked joint, rad/s^2
     q_ref: np.ndarray               # reference angle per tracked joint, rad
     tracked: list[str]
@@ -160,7 +161,8 @@ def new_trajectory(m: mujoco.MjModel, problem: Problem, n_steps: int, interval_s
         time_s=np.arange(n_steps) * interval_s, qpos=np.zeros((n_steps, m.nq)), qvel=np.zeros((n_steps, m.nv)),
         act=np.zeros((n_steps, m.na)), ctrl=np.zeros((n_steps, m.nu)), actuator_force=np.zeros((n_steps, m.nu)),
         active_force=np.zeros((n_steps, m.nu)), activation=np.zeros((n_steps, m.nu)),
-        qfrc_actuator=np.zeros((n_steps, m.nv)), qacc_error=np.zeros((n_steps, n_t)),
+        qfrc_actuator=np.zeros((n_steps, m.nv)), qfrc_limit=np.zeros((n_steps, m.nv)),
+        qacc_error=np.zeros((n_steps, n_t)),
         q_ref=np.zeros((n_steps, n_t)), tracked=problem.tracked, tracked_dof=problem.dofs,
         tracked_qpos=problem.qadr, primary=problem.primary, bound_active=np.zeros((n_steps, m.nu), dtype=bool))
 
@@ -271,6 +273,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         mujoco.mj_step2(m, data)
         t_mujoco += clock() - t0
         traj.ctrl[k], traj.actuator_force[k], traj.qfrc_actuator[k] = data.ctrl, data.actuator_force, data.qfrc_actuator
+        limit_torque(m, data, traj.qfrc_limit[k])
         traj.activation[k] = data.ctrl
         traj.activation[k, muscles] = a0
         traj.active_force[k] = lin.force_per_unit * traj.activation[k]
@@ -326,7 +329,29 @@ def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer,
     mujoco.mj_forward(m, data)
 
 
+_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+
+
+def limit_torque(m: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+    """Generalised force (N m per dof) of the hinge and slide range stops in ``data``'s last constraint
+    solve, into ``out``: each active limit row's force f >= 0 along its Jacobian, +1 at the lower end
+    (distance q - lo), -1 at the upper (hi - q)."""
+    out[:] = 0.0
+    n = int(data.nefc)
+    if n == 0:
+        return out
+    rows = np.flatnonzero(data.efc_type[:n] == _LIMIT_JOINT)
+    if rows.size:
+        joints = data.efc_id[rows]
+        simple = m.jnt_type[joints] >= int(mujoco.mjtJoint.mjJNT_SLIDE)
+        rows, joints = rows[simple], joints[simple]
+        q = data.qpos[m.jnt_qposadr[joints]]
+        sign = np.where(q < m.jnt_range[joints].mean(axis=1), 1.0, -1.0)
+        np.add.at(out, m.jnt_dofadr[joints], sign * data.efc_force[rows])
+    return out
+
+
 def _truncate(traj: Trajectory, n: int) -> None:
     for name in ("time_s", "qpos", "qvel", "act", "ctrl", "actuator_force", "active_force", "activation", "qfrc_actuator",
-                 "qacc_error", "q_ref", "bound_active"):
+                 "qfrc_limit", "qacc_error", "q_ref", "bound_active"):
         setattr(traj, name, getattr(traj, name)[:n])

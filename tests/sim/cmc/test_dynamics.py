@@ -31,7 +31,9 @@ def test_instantaneous_linearisation_equals_mj_forward():
 
 def test_interval_linearisation_predicts_the_mean_acceleration_better_than_instantaneous():
     """Over a 10 ms interval the finger moves quasi-statically: the implicit map predicts the velocity
-    change of a forward simulation with fixed activations far better than the instantaneous one."""
+    change of a forward simulation with fixed activations far better than the instantaneous one
+    (measured relative errors 0.32 against 2.19 with the joints' armature; < 0.05 x without it, where the
+    phalanges' own inertia makes the instantaneous acceleration still less representative)."""
     model = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
     errors = {}
     for horizon in (0.0, 0.01):
@@ -47,7 +49,7 @@ def test_interval_linearisation_predicts_the_mean_acceleration_better_than_insta
             mujoco.mj_step(model, data)
         actual = (data.qvel - v0) / 0.01
         errors[horizon] = np.linalg.norm(predicted - actual) / np.linalg.norm(actual)
-    assert errors[0.01] < 1.0 and errors[0.01] < 0.05 * errors[0.0]
+    assert errors[0.01] < 1.0 and errors[0.01] < 0.2 * errors[0.0]
 
 
 def test_activation_inversion_reaches_target_activation():

@@ -1,12 +1,16 @@
 """The CMC loop's feedback law against its closed form, and the reference it records."""
 
+import mujoco
 import numpy as np
 import pytest
 
-from fingerexo_cli.sim.cmc.loop import run_cmc
+from fingerexo_cli.model.plausibility import FLEXORS
+from fingerexo_cli.names import FINGER_JOINTS
+from fingerexo_cli.sim.cmc.loop import limit_torque, run_cmc
 from fingerexo_cli.model.build import build_model
 from fingerexo_cli.sim.reference import Reference, reference_from_spec
 from fingerexo_cli.config.trial import TrialSpec
+from tests.conftest import MODELS
 
 HOLD = {"mcp": {"amplitude_deg": 0.0, "offset_deg": 30.0}, "pip": {"amplitude_deg": 0.0, "offset_deg": 40.0}}
 DELTA_DEG = 3.0
@@ -151,14 +155,15 @@ def test_weak_muscles_leave_the_reserves_at_their_bound_and_never_past_it():
 
 def test_the_initial_equilibrium_starts_the_finger_at_rest():
     """Activations solved to hold the start posture: the held finger moves less than 0.5 deg over the first
-    interval. From zero activations it falls (12.5 deg at DIP after 10 ms: infeasible at once)."""
+    interval. From zero activations it falls (12.5 deg at DIP after 30 ms, with the joints' armature:
+    infeasible within the first few intervals)."""
     built, reference = _held_trial(0.05)
     traj = run_cmc(built, built.trial.cmc, reference, 0.05)
     assert traj.status == "ok", traj.reason
     assert np.rad2deg(np.abs(traj.qpos[1, traj.tracked_qpos] - traj.qpos[0, traj.tracked_qpos])).max() < 0.5
     cold = run_cmc(built, built.trial.cmc.model_copy(update={"initial_equilibrium": False}), reference, 0.05)
-    assert cold.status == "infeasible" and cold.reason.endswith("at t = 0.010 s"), cold.reason
-    assert cold.n == 1 and cold.t_end_s == pytest.approx(0.01)        # the interval that finished is kept
+    assert cold.status == "infeasible" and cold.t_end_s <= 0.03 + 1e-9, cold.reason
+    assert cold.n == round(cold.t_end_s / 0.01)        # the intervals that finished are kept
 
 
 def test_a_device_in_the_loop_commands_the_exotendons_and_logs_its_tensions():
@@ -215,3 +220,27 @@ def test_a_device_commands_the_whole_cable_tension_its_pretension_included():
     passive = delivered - (-traj.active_force[-1, built.exotendon_ids])
     assert passive.max() > 5.0                                # the cables do carry a pretension
     np.testing.assert_allclose(delivered, commanded, rtol=0.02)
+
+
+@pytest.mark.parametrize("path", ["finger.xml", "finger_exo.xml"])
+def test_limit_torque_is_the_constraint_force_of_the_stops(path):
+    """With only joint limits in the model's constraints, the stops' generalised force is MuJoCo's
+    whole constraint force (conservation), it pushes back into the range (sign), and it is zero inside."""
+    model = mujoco.MjModel.from_xml_path(str(MODELS / path))
+    data = mujoco.MjData(model)
+    for name in FLEXORS:
+        data.ctrl[model.actuator(name).id] = 1.0
+    out = np.zeros(model.nv)
+    for _ in range(1500):
+        mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    assert data.nefc > 0 and np.all(data.efc_type[:data.nefc] == int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT))
+    limit_torque(model, data, out)
+    np.testing.assert_allclose(out, data.qfrc_constraint, rtol=1e-9, atol=1e-12)
+    dofs = [model.jnt_dofadr[model.joint(j).id] for j in FINGER_JOINTS]
+    assert np.all(out[dofs] < 0)                    # at the flexion stops: pushing towards extension
+    mujoco.mj_resetData(model, data)
+    for j, angle in zip(FINGER_JOINTS, (20.0, 30.0, 20.0)):
+        data.qpos[model.jnt_qposadr[model.joint(j).id]] = np.deg2rad(angle)
+    mujoco.mj_forward(model, data)
+    assert not limit_torque(model, data, out).any()

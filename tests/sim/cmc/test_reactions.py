@@ -18,7 +18,7 @@ def _static_trajectory(built, qpos, act):
     n = 1
     z = lambda k: np.zeros((n, k))
     return Trajectory(time_s=np.zeros(n), qpos=qpos[None], qvel=z(m.nv), act=act[None], ctrl=z(m.nu),
-                      actuator_force=z(m.nu), active_force=z(m.nu), activation=z(m.nu), qfrc_actuator=z(m.nv),
+                      actuator_force=z(m.nu), active_force=z(m.nu), activation=z(m.nu), qfrc_actuator=z(m.nv), qfrc_limit=z(m.nv),
                       qacc_error=z(0), q_ref=z(0), tracked=[], tracked_dof=np.zeros(0, int),
                       tracked_qpos=np.zeros(0, int), primary=[], bound_active=np.zeros((n, m.nu), bool))
 
