@@ -58,14 +58,17 @@ def impedance_healthy():
 def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_healthy):
     m = impedance_healthy
     assert m["status"] == "ok", m["reason"]
-    for joint in ("mcp", "pip", "dip"):          # measured: 1.37, 0.28, 0.41 deg
+    for joint in ("mcp", "pip", "dip"):          # measured: 1.36, 0.28, 0.23 deg
         assert m[f"rms_deg_{joint}"] <= 3.5, joint
-    assert m["device_mean_tension_N"] > 1.5 + 0.5   # more than the 3 x 0.5 N floor: the device works (2.54 N)
-    # The same device with zero stiffness leaves the finger to its muscles: it cannot hold the extended
-    # posture and leaves the 10 deg guard within a fraction of a second.
+    assert m["device_mean_tension_N"] > 1.5 + 0.5   # more than the 3 x 0.5 N floor: the device works (2.39 N)
+    # The same device with zero stiffness leaves the finger to its muscles, which cannot hold the extended
+    # posture (no combination balances it at MCP 0-9 deg): MCP falls behind. With MuJoCo's soft default
+    # stops it left the 10 deg guard within 0.5 s; with the stiff stops and the joints' armature the fall
+    # is slower and the trial stays inside the guard (measured MCP RMS 4.14 against 1.36 deg, no stop
+    # carrying load), so the claim is the deficit, not the guard: MCP tracks at least twice as badly.
     transparent = _run(DEVICE + ["device.controller=impedance", "device.gains.stiffness_Nm_per_rad=0"])
-    assert transparent["status"] == "infeasible"
-    assert transparent["sim_s"] < 0.5
+    assert transparent["status"] == "infeasible" or transparent["rms_deg_mcp"] > 2.0 * m["rms_deg_mcp"]
+    assert transparent["status"] != "ok" or transparent["limit_torque_share"] < 0.02
 
 
 def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_about_unchanged(impedance_healthy):
@@ -82,21 +85,22 @@ def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_ab
         assert weak[metric] == pytest.approx(impedance_healthy[metric], rel=0.15), metric
 
 
-def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_pip_deficit_the_impedance_device_works_against():
+def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_deficit_the_impedance_device_works_against():
     """A patient who cannot make up for a weak FDSI by exciting it harder (FDSI excitation capped at
     0.15, as after a stroke; the healthy run uses 0.08 on average): halving FDSI's F0 leaves a flexion
-    deficit at PIP (FDSI's joint) that the impedance device at K = 0.2 N m/rad only partly fills, and the
-    device works harder. Whether the weak trial then reaches the 30 deg guard is marginal (it does on
-    mujoco 4.0 with daqp 0.11, at 0.72 s; it does not on mujoco 4.2, nor with daqp 0.10), so only the
-    directions are asserted, with margins well inside every measured combination (mujoco 4.0/4.2, daqp
-    0.10/0.11): device mean |torque| x 3.1-5.7, PIP RMS x 8-17 (0.27-0.28 -> 2.2-4.8 deg)."""
+    deficit that the impedance device at K = 0.2 N m/rad only partly fills, and the device works harder.
+    Measured on the prior-design patient with stiff range stops and the joints' armature: device mean
+    |torque| 0.0040 -> 0.0084 N m (x 2.1), PIP RMS 0.28 -> 0.47 deg (x 1.7), MCP 1.42 -> 2.44 deg. (With
+    MuJoCo's soft default stops and no armature the deficit was x 8-17 and the trial marginally infeasible;
+    which of the two changes shrank it is not separated here.) Only the directions are asserted,
+    with margins inside the measured ones."""
     capped = IMPEDANCE + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
     strong = _run(capped)
     weak = _run(capped + ["muscles.FDSI.f0_scale=0.5"])
     assert strong["status"] == "ok", strong["reason"]
-    assert weak["device_mean_torque_Nm"] > 2.0 * strong["device_mean_torque_Nm"]
-    assert weak["rms_deg_pip"] > 4.0 * strong["rms_deg_pip"]
-    assert weak["rms_deg_pip"] > 1.0
+    assert weak["device_mean_torque_Nm"] > 1.5 * strong["device_mean_torque_Nm"]
+    assert weak["rms_deg_pip"] > 1.3 * strong["rms_deg_pip"]
+    assert weak["rms_deg_mcp"] > 1.3 * strong["rms_deg_mcp"]
 
 
 def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():

@@ -35,16 +35,19 @@ def test_a_settled_trial_starts_at_rest_and_the_default_one_drops(model):
         np.testing.assert_array_equal(settled.tension_N[e], dropped.tension_N[e])
 
 
-def test_replayed_from_its_noisy_first_sample_a_settled_trial_is_reproduced_to_the_noise(model):
-    """Seed 11's first PIP sample is 0.56 deg off (2.8 SD of the 0.2 deg noise). Replayed from it with the
-    true effect, the dropping trial stays off by more than twice the noise at MCP (the friction keeps the
-    start's error); the settled one is reproduced to the noise on every channel."""
+def test_replayed_from_its_noisy_first_sample_a_trial_is_reproduced_to_the_noise(model):
+    """Seed 11's first PIP sample is 0.56 deg off (2.8 SD of the 0.2 deg noise), past PIP's extension stop.
+    Replayed from it with the true effect, both the settled and the dropping trial are reproduced to the
+    noise on every channel: the stiff range stop puts the start back inside the range at once. (With
+    MuJoCo's soft default stop the dropping trial stayed 0.56 deg off at MCP: the friction kept the
+    start's error; measured seeds 11-13 now: 0.19-0.22 deg on every channel, both starts.)"""
     exo = exotendons_of(model)
     outputs = ["mcp", "pip", "dip"]
     noise_rad = np.deg2rad(0.2)
     dropped = synthesize(model, exo, 10.0, seed=11, effects=CAPSTAN, noise_deg=0.2)
     settled = synthesize(model, exo, 10.0, seed=11, effects=CAPSTAN, noise_deg=0.2, settle_s=2.0)
+    assert np.rad2deg(dropped.angle_rad["pip"][0]) < -0.5          # the noisy start, past the stop
     _, rms_dropped = residuals_and_rms(model, exo, CAPSTAN, [dropped], outputs)
     _, rms_settled = residuals_and_rms(model, exo, CAPSTAN, [settled], outputs)
-    assert rms_dropped["mcp"] > 2.0 * noise_rad
+    assert max(rms_dropped.values()) < 1.1 * noise_rad
     assert max(rms_settled.values()) < 1.1 * noise_rad

@@ -121,10 +121,10 @@ def test_optimised_model_runs_the_healthy_trial_within_core_bounds(shipped, caps
     assert metrics["reserve_ratio"] <= 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="the calibrated default model tracks DIP at 2.39 deg, close to the "
-                   "2.5 deg bound the calibration held it to; the fit moves FDPI's path (its DIP moment arm) and "
-                   "the optimised model's DIP error is 2.85 deg")
 def test_optimised_model_tracks_dip_within_the_core_bound(shipped):
+    """The fit moves FDPI's path (its DIP moment arm); the optimised model still tracks DIP within the
+    2.5 deg bound (it did not, 2.85 deg, with MuJoCo's soft default stops and no armature, where the
+    default tracked DIP at 2.39 deg; now 1.73)."""
     from fingerexo_cli.batch.plan import load_trial
     from fingerexo_cli.sim.trial import run_trial
 
