@@ -51,13 +51,25 @@ class Target(Strict):
         return self
 
 
+class Prior(Strict):
+    """A variable's prior: the term ((x - mean) / sd)^2, so that a value the targets do not identify stays
+    near its prior instead of drifting to a bound."""
+
+    mean: float = Field(description="the prior's centre (the variable's unit)")
+    sd: float = Field(description="the prior's spread, > 0", gt=0)
+    source: str = Field(min_length=1, description="where centre and spread come from (author, year, or the "
+                                                  "physical bound they are read from)")
+
+
 class Objective(Strict):
     """Weighted sum of metric columns (``finger_angle_error_deg``, ``joint_reaction_N``, ``mean_force_N_TE``...)
-    plus weighted squared relative errors to target values (calibration)."""
+    plus weighted squared relative errors to target values (calibration), plus the variables' priors."""
 
     terms: dict[str, float] = Field(default_factory=dict, description="metric column -> weight")
     targets: dict[str, Target] = Field(default_factory=dict,
                                        description="metric column -> {value, weight}: weight ((m - value)/value)^2")
+    priors: dict[str, Prior] = Field(default_factory=dict,
+                                     description="variable -> {mean, sd, source}: ((x - mean)/sd)^2 added")
     direction: Literal["minimize", "maximize"] = Field("minimize", description="minimize or maximize the sum")
 
     @model_validator(mode="after")
@@ -68,11 +80,15 @@ class Objective(Strict):
             raise ValueError("targets are squared errors: direction must be minimize")
         return self
 
-    def value(self, metrics: dict) -> float:
+    def value(self, metrics: dict, params: dict | None = None) -> float:
         total = sum(w * metric_number(metrics.get(m)) for m, w in self.terms.items())
         for m, t in self.targets.items():
             total += t.weight * ((metric_number(metrics.get(m)) - t.value) / t.value) ** 2
-        return total
+        return total + self.prior_value(params or {})
+
+    def prior_value(self, params: dict) -> float:
+        """sum over the priors of ((x - mean) / sd)^2 at the variables' values ``params``."""
+        return float(sum(((metric_number(params.get(name)) - p.mean) / p.sd) ** 2 for name, p in self.priors.items()))
 
 
 class Constraint(Strict):
@@ -125,4 +141,10 @@ class OptimizeSpec(TrialBasedSpec):
     @model_validator(mode="after")
     def _paths(self):
         check_dotted_paths(self.variables, "variables")
+        for name in self.objective.priors:
+            if name not in self.variables:
+                raise ValueError(f"objective.priors: {name!r} is not a variable (variables: "
+                                 f"{', '.join(self.variables)})")
+        if self.objective.priors and self.objective.direction != "minimize":
+            raise ValueError("objective.priors are squared deviations: direction must be minimize")
         return self

@@ -29,6 +29,11 @@ def _read_table(path: Path) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {"topologies": {}}
 
 
+def _at_bound(value: float, low: float, high: float) -> bool:
+    """Within 0.1 % of the range of either physical bound: the fit went as far as the bound lets it."""
+    return min(value - low, high - value) <= 1e-3 * (high - low)
+
+
 def record(run_dir: Path | str, topology: str, config: str, table_path: Path = anatomy.CALIBRATION_FILE) -> dict:
     """Write the best feasible evaluation of the optimiser's run in ``run_dir`` as ``topology``'s [CAL]
     values; returns that entry. Raises SpecError where the run has no feasible evaluation."""
@@ -46,6 +51,7 @@ def record(run_dir: Path | str, topology: str, config: str, table_path: Path = a
         "metrics": {m: float(best[m]) for m in RECORDED_METRICS if m in best and pd.notna(best[m])},
         "targets": manifest.get("spec", {}).get("objective", {}).get("targets", {}),
         "bounds": {name: list(anatomy.DESIGN_BOUNDS[name][:2]) for name in values},
+        "at_bound": sorted(name for name, v in values.items() if _at_bound(v, *anatomy.DESIGN_BOUNDS[name][:2])),
         "config": config,
         "n_evaluations": int(len(rows)),
         "n_feasible": int(len(feasible)),
@@ -65,8 +71,6 @@ def record(run_dir: Path | str, topology: str, config: str, table_path: Path = a
 
 def model_topology(model_path: Path | str) -> str:
     """The topology recorded in a generated model file (SpecError for a model build-models did not write)."""
-
-
     design = model_design(mujoco.MjSpec.from_file(str(model_path)))
     if design is None:
         raise SpecError(f"{model_path}: not written by `fingerexo build-models`: no design table to calibrate")

@@ -103,9 +103,10 @@ def load_optimization(path: Path | str, n_trials: int | None = None) -> Optimize
     return OptimizePlan(path=path, spec=spec, base_trial=base)
 
 
-def evaluate_row(spec: OptimizeSpec, metrics: dict) -> dict:
-    """objective, feasible, violation and score of one finished case's metrics."""
-    objective = spec.objective.value(metrics)
+def evaluate_row(spec: OptimizeSpec, metrics: dict, params: dict | None = None) -> dict:
+    """objective, feasible, violation and score of one finished case's metrics (``params``: its
+    variables' values, for the objective's priors)."""
+    objective = spec.objective.value(metrics, params)
     violation = 0.0
     for c in spec.constraints:
         value = metric_number(metrics.get(c.metric))
@@ -122,7 +123,8 @@ def evaluate_row(spec: OptimizeSpec, metrics: dict) -> dict:
         score = objective if spec.objective.direction == "minimize" else -objective
     else:
         score = spec.penalty + violation + (0.0 if status_ok else 1.0)
-    return {"objective": objective, "score": float(score), "feasible": bool(feasible), "violation": violation}
+    return {"objective": objective, "score": float(score), "feasible": bool(feasible), "violation": violation,
+            "prior_term": spec.objective.prior_value(params or {})}
 
 
 def _distributions(spec: OptimizeSpec):
@@ -278,7 +280,7 @@ def evaluation_row(spec: OptimizeSpec, n_eval: int, outcome: CaseOutcome, params
     """One row of metrics.parquet: eval, case_id, the variables, objective/score/feasible/violation,
     status, reason, every metric, case_wall_s."""
     metrics = dict(outcome.metrics)
-    row = {"eval": n_eval, "case_id": outcome.case_id, **params, **evaluate_row(spec, metrics),
+    row = {"eval": n_eval, "case_id": outcome.case_id, **params, **evaluate_row(spec, metrics, params),
            "status": metrics.pop("status", "error"), "reason": metrics.pop("reason", "")}
     row.update({k: v for k, v in metrics.items() if k not in row})
     row["case_wall_s"] = outcome.case_wall_s

@@ -87,6 +87,11 @@ def test_a_reserve_limited_candidate_is_infeasible_unless_the_user_opts_in(tmp_p
     ({"objective": {"terms": {"nonsense_metric": 1.0}}}, "objective.terms.nonsense_metric"),
     ({"constraints": [{"metric": "reserve_rati", "max": 1}]}, "constraints.0.metric"),
     ({"variables": {"k3": {"low": -5, "high": 300}}}, "k3"),
+    ({"objective": {"terms": {"mean_force_N_TE": 1.0}, "priors": {"k3": {"mean": 500, "sd": 100, "source": "x"}}}},
+     "objective.priors"),
+    ({"objective": {"terms": {"mean_force_N_TE": 1.0},
+                    "priors": {"misalignment_mm": {"mean": 5, "sd": 0, "source": "x"}}}},
+     "objective.priors.misalignment_mm.sd"),
 ])
 def test_bad_yaml_is_one_line_with_file_and_field(tmp_path, edits, field):
     config, out = tiny(tmp_path, **edits), tmp_path / "out"
@@ -131,3 +136,18 @@ def test_corners_initial_design_evaluates_every_corner_and_the_centre_first(tmp_
     first = {(r["joints.mcp.stiffness_scale"], r["misalignment_mm"]) for _, r in rows.head(5).iterrows()}
     assert first == {(0.5, 0.0), (0.5, 10.0), (3.0, 0.0), (3.0, 10.0), (1.75, 5.0)}
     assert len(rows) == 6 and summary.best["score"] == rows["score"].min()
+
+
+def test_a_prior_holds_a_value_the_objective_does_not_identify_near_its_centre(tmp_path):
+    """An objective blind to misalignment (its only term has weight 0) plus a prior on it (2 +- 0.5 mm):
+    the sampler's best design sits near the prior's centre, and every row's prior term is
+    ((x - mean) / sd)^2 of its own value."""
+    priors = {"misalignment_mm": {"mean": 2.0, "sd": 0.5, "source": "test"}}
+    config = tiny(tmp_path, n_trials=12, objective={"terms": {"mean_force_N_TE": 0.0}, "priors": priors})
+    summary = run_optimization(config, tmp_path / "out", workers=1, executor="serial", progress=False)
+    rows = pd.read_parquet(summary.out_dir / "metrics.parquet")
+    expected = ((rows["misalignment_mm"] - 2.0) / 0.5) ** 2
+    pd.testing.assert_series_equal(rows["prior_term"], expected, check_names=False)
+    pd.testing.assert_series_equal(rows["objective"], expected, check_names=False)
+    best = rows[rows["feasible"]].sort_values("score").iloc[0]
+    assert abs(best["misalignment_mm"] - 2.0) < abs(rows["misalignment_mm"] - 2.0).median()
