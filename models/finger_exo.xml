@@ -7,7 +7,7 @@
   </option>
   <custom>
     <numeric name="misalignment_mm" data="6.57105"/>
-    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 131.268063353032, &quot;exotendon_fpmax&quot;: 0.12834462859908122, &quot;exotendon_range_centre&quot;: 1.2685999682215352, &quot;k4_axial_mm&quot;: 8.0, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.571050617946491, &quot;muscle_f0_scale&quot;: 2.6390313511480774, &quot;pip_dip_stiffness_scale&quot;: 1.9505005516561649, &quot;pulley_scale&quot;: 0.9694941163218005, &quot;spring_post_mm&quot;: 3.0, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.857429150168587, &quot;topology&quot;: &quot;strapped&quot;, &quot;wrist_flexion_deg&quot;: 10.239312423408647}"/>
+    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 131.268063353032, &quot;exotendon_fpmax&quot;: 0.12834462859908122, &quot;exotendon_range_centre&quot;: 1.2685999682215352, &quot;k4_axial_mm&quot;: 8.0, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.571050617946491, &quot;muscle_f0_scale&quot;: 2.6390313511480774, &quot;pip_dip_springref_deg&quot;: 0.0, &quot;pip_dip_stiffness_scale&quot;: 1.9505005516561649, &quot;pulley_scale&quot;: 0.9694941163218005, &quot;spring_post_mm&quot;: 3.0, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.857429150168587, &quot;topology&quot;: &quot;strapped&quot;, &quot;wrist_flexion_deg&quot;: 10.239312423408647}"/>
   </custom>
   <size nuser_site="3"/>
   <default>

@@ -7,7 +7,7 @@
   </option>
   <custom>
     <numeric name="misalignment_mm" data="6.71588"/>
-    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 200.0, &quot;exotendon_fpmax&quot;: 0.31848808895881137, &quot;exotendon_range_centre&quot;: 1.003079279435738, &quot;k4_axial_mm&quot;: 11.72951537246492, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.715881552304246, &quot;muscle_f0_scale&quot;: 2.65, &quot;pip_dip_stiffness_scale&quot;: 2.1309185699242277, &quot;pulley_scale&quot;: 0.5711234149183717, &quot;spring_post_mm&quot;: 7.731766001657205, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 1.0, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: -45.0}"/>
+    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 200.0, &quot;exotendon_fpmax&quot;: 0.31848808895881137, &quot;exotendon_range_centre&quot;: 1.003079279435738, &quot;k4_axial_mm&quot;: 11.72951537246492, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.715881552304246, &quot;muscle_f0_scale&quot;: 2.65, &quot;pip_dip_springref_deg&quot;: 0.0, &quot;pip_dip_stiffness_scale&quot;: 2.1309185699242277, &quot;pulley_scale&quot;: 0.5711234149183717, &quot;spring_post_mm&quot;: 7.731766001657205, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 1.0, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: -45.0}"/>
   </custom>
   <size nuser_site="3"/>
   <default>

@@ -187,6 +187,10 @@ class TrialSpec(Strict):
                           "worst_joint_rms_deg summarise (default: the primary tracked joints, weight >= "
                           "cmc.primary_weight); rms_deg_<joint> is reported for every tracked joint")
     seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
+    plausibility: bool = Field(False, description="also report where the model rests with every control at 0 "
+                                                  "and, for a generated model, where its finger alone rests "
+                                                  "relaxed (rest_*, relaxed_finger_* metrics; raw MuJoCo, "
+                                                  "3 s each)")
 
     @field_validator("design")
     @classmethod

@@ -107,7 +107,8 @@ JOINT_INERTIA_KGM2 = {"mcp": 5.6e-5, "pip": 6.4e-6, "dip": 5.7e-7}
 
 
 def passive_joint_table(pip_dip_stiffness_scale: float = 1.0, damping_ratio: float = DAMPING_RATIO,
-                        armature_kgm2: float = JOINT_ARMATURE_KGM2) -> dict[str, dict[str, float]]:
+                        armature_kgm2: float = JOINT_ARMATURE_KGM2,
+                        pip_dip_springref_deg: float = PIP_DIP_SPRINGREF_DEG) -> dict[str, dict[str, float]]:
     """Linear passive stiffness K (N m/rad), damping B (N m s/rad) and spring reference (deg).
 
     K_MCP is measured [PMC7775510]; K_PIP, K_DIP = K_MCP (r_j / r_MCP)^2 with r the mean flexor moment
@@ -120,7 +121,7 @@ def passive_joint_table(pip_dip_stiffness_scale: float = 1.0, damping_ratio: flo
         ratio = FLEXOR_MOMENT_ARM_MM[joint] / FLEXOR_MOMENT_ARM_MM["mcp"]
         stiffness = MCP_STIFFNESS_NM_PER_RAD * ratio**2 * (pip_dip_stiffness_scale if joint != "mcp" else 1.0)
         damping = 2.0 * damping_ratio * np.sqrt(stiffness * (JOINT_INERTIA_KGM2[joint] + armature_kgm2))
-        springref = MCP_SPRINGREF_DEG if joint == "mcp" else PIP_DIP_SPRINGREF_DEG
+        springref = MCP_SPRINGREF_DEG if joint == "mcp" else pip_dip_springref_deg
         table[joint] = {"stiffness": stiffness, "damping": damping, "springref_deg": springref}
     return table
 
@@ -246,6 +247,8 @@ class Design:
       paper chose "optimal fiber lengths" so they produce a wide range of forces, §3.1).
     pulley_scale: every exotendon pulley radius times this.
     pip_dip_stiffness_scale: K_PIP, K_DIP times this (the prior scales K_MCP by moment arm squared).
+    pip_dip_springref_deg: the PIP and DIP joint springs' reference angle (the prior: 0, no source for
+      their passive equilibrium; a relaxed finger rests with PIP the most flexed joint, Lee & Jung 2014).
     damping_ratio: zeta of every finger joint, B = 2 zeta sqrt(K I).
     muscle_f0_scale: the four muscles' F0 times this, from Holzbaur 2005's forces (1: PCSA x 45 N/cm^2, the
       paper's model) up to MoBL-ARMS's (Saul et al. 2015, 2.4-2.9x): the two sources disagree (sources §7.4).
@@ -268,6 +271,7 @@ class Design:
     exotendon_range_centre: float = 1.0
     pulley_scale: float = 1.0
     pip_dip_stiffness_scale: float = 1.0
+    pip_dip_springref_deg: float = PIP_DIP_SPRINGREF_DEG
     damping_ratio: float = DAMPING_RATIO
     strap_damping: float = 1.0e-4
     muscle_f0_scale: float = 1.0
@@ -297,6 +301,8 @@ DESIGN_BOUNDS: dict[str, tuple[float, float, str]] = {
     "exotendon_range_centre": (0.8, 1.3, "the range stays on MuJoCo's active curve (lmin 0.4 .. lmax 1.62)"),
     "pulley_scale": (0.5, 1.5, "radii of 2-18 mm: guides that fit on a finger"),
     "pip_dip_stiffness_scale": (0.5, 4.0, "K_PIP up to ~1.5 K_MCP: no PIP/DIP data (sources §7.1)"),
+    "pip_dip_springref_deg": (0.0, 45.0, "straight up to past the functional position's PIP 30 deg (sources, "
+                                         "'Plausibility references')"),
     "damping_ratio": (0.3, 1.0, "sources §2 estimate zeta = 0.3-1"),
     "strap_damping": (1.0e-5, 1.0e-2, "soft tissue under a strap"),
     "muscle_f0_scale": (1.0, 2.65, "Holzbaur 2005 forces up to MoBL-ARMS (Saul 2015) forces"),

@@ -201,7 +201,8 @@ def _flexor_pulley_radius(name: str, geo: Geometry) -> float:
 
 
 def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, design: A.Design, force_set: str = "holzbaur") -> str:
-    passive = A.passive_joint_table(design.pip_dip_stiffness_scale, design.damping_ratio)
+    passive = A.passive_joint_table(design.pip_dip_stiffness_scale, design.damping_ratio,
+                                    pip_dip_springref_deg=design.pip_dip_springref_deg)
     if fitted.mcp_springref_deg is not None:
         passive["mcp"]["springref_deg"] = fitted.mcp_springref_deg
     fpmax = A.fit_fpmax()
@@ -558,6 +559,15 @@ def exo_model_text(design: A.Design) -> str:
     fitted = fit_model_values(geo, design)
     fit_mcp_springref(geo, fitted, design)
     return _mjcf(geo, fitted, True, design)
+
+
+def finger_model_text(design: A.Design) -> str:
+    """The finger alone (no exoskeleton) of ``design``, every fit of this module redone for it: what
+    ``models/finger.xml`` is for the default design."""
+    geo = finger_geometry()
+    fitted = fit_model_values(geo, design)
+    fit_mcp_springref(geo, fitted, design)
+    return _mjcf(geo, fitted, False, design)
 
 
 def model_file_name(topology: str) -> str:

@@ -10,15 +10,25 @@ posture it holds). The holds the model is checked with:
 * ``flexors``, ``extensors``, ``all``: the finger's muscles at full excitation, which drive the joints
   into their range stops: the stops must hold there (a range end is a stiff passive moment of capsule
   and ligaments, OpenSim's CoordinateLimitForce; sources, "Plausibility references").
+
+:func:`plausibility_metrics` turns the relaxed holds into metrics (a trial with ``plausibility: true``
+reports them, so a calibration can hold them to physiological bounds): a relaxed finger rests flexed at
+every joint, inside its range (Lee & Jung 2014, Int J Occup Saf Ergon 20:91: PIP the most flexed; the
+MCP passive equilibrium of young adults 16-44 deg), and donning the device at zero command must not push
+a joint past its range.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from fingerexo_cli.model import anatomy
+from fingerexo_cli.model.build import DESIGN_TEXT
+from fingerexo_cli.model.generate import finger_model_text
 from fingerexo_cli.names import FINGER_JOINTS
 
 FLEXORS = ("FDSI", "FDPI")
@@ -71,3 +81,36 @@ def standard_holds(model: mujoco.MjModel, seconds: float = 3.0) -> dict[str, Hol
     names = {model.actuator(i).name for i in range(model.nu)}
     return {name: hold(model, {m: 1.0 for m in muscles}, seconds) for name, muscles in HOLDS.items()
             if set(muscles) <= names}
+
+
+def compiled_design(model: mujoco.MjModel) -> dict | None:
+    """The design table of a model ``fingerexo build-models`` wrote (its ``fingerexo_design`` custom
+    text), read from the compiled model; None for any other model."""
+    for i in range(model.ntext):
+        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TEXT, i) == DESIGN_TEXT:
+            start, size = int(model.text_adr[i]), int(model.text_size[i])
+            return json.loads(bytes(model.text_data[start:start + size]).rstrip(b"\0").decode())
+    return None
+
+
+def plausibility_metrics(model: mujoco.MjModel) -> dict[str, float]:
+    """Where the model rests with every control at 0 (``rest_*``: with a device donned, the device at zero
+    command) and, for a generated model, where the finger alone of its design rests relaxed
+    (``relaxed_finger_*``): each joint's angle (deg), the least flexed joint's, and the farthest past
+    its range over the settled second."""
+    out: dict[str, float] = {}
+    rest = hold(model, {})
+    out.update(_rest_metrics("rest", rest))
+    recorded = compiled_design(model)
+    if recorded is not None:
+        design = anatomy.Design(**recorded)
+        finger = mujoco.MjModel.from_xml_string(finger_model_text(design))
+        out.update(_rest_metrics("relaxed_finger", hold(finger, {})))
+    return out
+
+
+def _rest_metrics(prefix: str, h: Hold) -> dict[str, float]:
+    out = {f"{prefix}_deg_{j}": float(v) for j, v in zip(FINGER_JOINTS, h.final_deg)}
+    out[f"{prefix}_min_flexion_deg"] = float(np.min(h.final_deg))
+    out[f"{prefix}_past_range_deg"] = float(np.max(h.settled_past_range_deg))
+    return out

@@ -13,6 +13,7 @@
 * device sizing per exotendon: peak tension, excursion, peak speed, peak power, positive work;
 * ``peak_spring_force_N_<k>``: peak |spring force| of k1-k4;
 * ``bound_active_frac_<act>``: fraction of time an excitation bound other than [0, 1] binds;
+* ``cocontraction_<joint>``: median gross / net actuator torque (1: no actuator pulls against another);
 * range stops, per summarised joint: ``limit_torque_share_<joint>`` = sum |tau_stop| / sum (|tau_stop| +
   |tau_actuators|) over the trial (0: the actuators carried the motion; near 1: a stop held the joint),
   ``past_range_deg_<joint>`` the farthest the joint went past its range; ``limit_torque_share`` and
@@ -52,6 +53,8 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     out["worst_joint_rms_deg"] = float(np.max(rms[summarised])) if summarised else float("nan")
 
     out.update(limit_metrics(built, traj, [traj.tracked[i] for i in summarised]))
+    if "gross_actuator_torque_Nm" in replayed:
+        out.update(cocontraction_metrics(built, traj, replayed, [traj.tracked[i] for i in summarised]))
 
     exo = [j for j in EXO_JOINTS if j in built.joint_names]
     if exo:
@@ -155,6 +158,24 @@ def limit_metrics(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dic
     if shares:
         out["limit_torque_share"] = float(np.max(shares))
         out["max_past_range_deg"] = float(np.max(past))
+    return out
+
+
+def cocontraction_metrics(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]) -> dict[str, float]:
+    """Co-contraction per joint: the median over the trial of the gross actuator torque (sum over every
+    actuator of |moment arm x force|) over the net one (|their sum|); 1 where the actuators all pull one
+    way, large where they pull against each other (a tug of war). ``cocontraction`` is the largest."""
+    out: dict[str, float] = {}
+    values = []
+    for j in joints:
+        dof = built.joint_dof(j)
+        gross = replayed["gross_actuator_torque_Nm"][:, dof]
+        net = np.abs(traj.qfrc_actuator[:, dof])
+        ratio = gross / np.maximum(net, 1e-12)
+        out[f"cocontraction_{j}"] = float(np.median(ratio)) if traj.n else float("nan")
+        values.append(out[f"cocontraction_{j}"])
+    if values:
+        out["cocontraction"] = float(np.max(values))
     return out
 
 

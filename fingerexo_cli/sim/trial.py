@@ -16,6 +16,7 @@ from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.control import CONTROLLERS
 from fingerexo_cli.errors import FingerexoError, SpecError
 from fingerexo_cli.model.build import BuiltModel, build_model
+from fingerexo_cli.model.plausibility import plausibility_metrics
 from fingerexo_cli.names import TrialStatus
 from fingerexo_cli.sim.cmc.loop import Trajectory, run_cmc
 from fingerexo_cli.sim.cmc.reactions import replay_reactions
@@ -52,6 +53,8 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
     except Exception as exc:  # a numerical failure in post-processing is a result, not a crash
         metrics.update(status="error", reason=f"metrics failed: {exc!r}; {traceback.format_exc(limit=1)}")
         replayed, joints = {}, []
+    if spec.plausibility:
+        metrics.update(plausibility_metrics(built.model))
     metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s),
                    qp_suboptimal_steps=int(traj.extras.get("qp_suboptimal_steps", 0)))
     metrics.update(honest_status(metrics, spec.cmc.max_reserve_ratio))

@@ -173,3 +173,40 @@ def test_a_reference_past_the_range_is_held_by_the_stop_and_says_so():
     assert past["max_past_range_deg"] <= 5.0
     assert past["past_range_deg_mcp"] > 0.0
     assert past["limit_torque_share_mcp"] > 0.05
+
+
+def _prior_design():
+    from fingerexo_cli.model import anatomy as A
+
+    return [f"design.{n}={v}" for n, v in A.Design().as_dict().items() if n in A.DESIGN_BOUNDS]
+
+
+def test_plausibility_reports_where_the_finger_rests_relaxed_and_with_the_device_at_zero_command():
+    """``plausibility: true`` adds the model's rest at zero controls (the device donned, at zero command)
+    and the relaxed rest of its design's finger alone: angles inside the range; the finger alone of the
+    shipped default is models/finger.xml; the prior design's relaxed PIP rests far more flexed than the
+    calibrated one's (its PIP/DIP springs are 1.95x softer; the calibration stretched the extensors)."""
+    import mujoco
+
+    from fingerexo_cli.model.plausibility import hold
+    from tests.conftest import MODELS
+
+    shipped = _trial(overrides=["trajectory.duration_s=0.1", "plausibility=true"])
+    prior = _trial(overrides=["trajectory.duration_s=0.1", "plausibility=true"] + _prior_design())
+    for m in (shipped, prior):
+        assert m["rest_past_range_deg"] <= 2.0 and m["relaxed_finger_past_range_deg"] <= 2.0
+    finger = hold(mujoco.MjModel.from_xml_path(str(MODELS / "finger.xml")), {})
+    np.testing.assert_allclose([shipped[f"relaxed_finger_deg_{j}"] for j in ("mcp", "pip", "dip")],
+                               finger.final_deg, atol=1e-6)
+    assert prior["relaxed_finger_deg_pip"] > shipped["relaxed_finger_deg_pip"] + 10.0
+    assert "rest_deg_mcp" not in _trial(overrides=["trajectory.duration_s=0.1"])
+
+
+def test_cocontraction_is_at_least_one_and_the_calibrated_finger_pulls_against_itself(healthy_result):
+    """Gross actuator torque over net is >= 1 (the triangle inequality) at every joint; the calibrated
+    default's healthy solution is a tug of war the prior design's is not (measured medians MCP 44 vs 6)."""
+    m = healthy_result.metrics
+    prior = _trial(overrides=_prior_design())
+    for joint in ("mcp", "pip", "dip"):
+        assert m[f"cocontraction_{joint}"] >= 1.0 and prior[f"cocontraction_{joint}"] >= 1.0
+    assert m["cocontraction_mcp"] > 3.0 * prior["cocontraction_mcp"]

@@ -48,7 +48,8 @@ class TendonTensions:
 
 
 def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dict[str, np.ndarray]:
-    """Joint reaction forces (N, world frame) at ``joints``, tendon tensions and lengths, per sample."""
+    """Joint reaction forces (N, world frame) at ``joints``, tendon tensions and lengths, and the gross
+    actuator torque per dof (sum over actuators of |moment arm x force|, N m), per sample."""
     m = built.model
     data = mujoco.MjData(m)
     tendon_tensions = TendonTensions(m)
@@ -58,6 +59,8 @@ def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> 
     tension = np.zeros((n, m.ntendon))
     length = np.zeros((n, m.ntendon))
     velocity = np.zeros((n, m.ntendon))
+    gross = np.zeros((n, m.nv))
+    moment = np.zeros((m.nu, m.nv))
     for k in range(n):
         data.qpos[:] = traj.qpos[k]
         data.qvel[:] = traj.qvel[k]
@@ -69,5 +72,8 @@ def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> 
         length[k] = data.ten_length
         velocity[k] = data.ten_velocity
         reaction[k] = data.cfrc_int[body_ids, 3:6]
+        mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
+                                data.moment_colind)
+        np.abs(moment * data.actuator_force[:, None], out=moment).sum(axis=0, out=gross[k])
     return {"joint_reaction_N": reaction, "tendon_tension_N": tension, "tendon_length_m": length,
-            "tendon_velocity_m_s": velocity}
+            "tendon_velocity_m_s": velocity, "gross_actuator_torque_Nm": gross}
