@@ -109,6 +109,8 @@ def compare(healthy: dict[str, Any], impaired: dict[str, Any], bounded: tuple[st
     else:
         row["bound_active_frac"] = float("nan")
         row["no_op"] = False
+    row["limit_torque_share"] = float(impaired.get("limit_torque_share", float("nan")))
+    row["max_past_range_deg"] = float(impaired.get("max_past_range_deg", float("nan")))
     row["status"] = impaired["status"]
     return row
 

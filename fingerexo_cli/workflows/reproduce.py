@@ -295,6 +295,9 @@ def force_findings(healthy: dict, low: dict, high: dict, grid: pd.DataFrame) -> 
     return rows
 
 
+STOP_SHARE_NOTED = 0.05    # a variant whose range stops carry more of a joint's torque is noted as such
+
+
 def experiment_findings(healthy: dict, experiments: dict[str, ExperimentResult]) -> list[Finding]:
     """§4.3: the virtual experiments against the healthy trial."""
     rows: list[Finding] = []
@@ -312,6 +315,11 @@ def experiment_findings(healthy: dict, experiments: dict[str, ExperimentResult])
             add(Finding(key, section, text, paper, "not run", "departs"))
             return
         note = note_fn(c) if note_fn else ""
+        share = c.get("limit_torque_share", float("nan"))
+        if np.isfinite(share) and share > STOP_SHARE_NOTED:
+            note = (note + "; " if note else "") + (f"the range stops carry {100 * share:.0f} % of a joint's "
+                                                    f"torque ({c.get('max_past_range_deg', float('nan')):.1f} deg "
+                                                    f"past the range at most)")
         if c.get("status") != "ok":
             note = (note + "; " if note else "") + f"variant status {c.get('status')}"
         add(Finding(key, section, text, paper, ours_fn(c), _holds(holds_fn(c)), note))
