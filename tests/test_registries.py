@@ -416,6 +416,7 @@ CONFIG_KINDS = {
     "optimize_stiffness.yaml": "optimisation",   # fingerexo optimize
     "calibrate_paper.yaml": "calibration",       # fingerexo calibrate
     "calibrate_paper_rocking.yaml": "calibration",
+    "calibrate_plausible.yaml": "calibration",
     "sensitivity.yaml": "sensitivity",           # fingerexo sensitivity
     "moment_arms.yaml": "fit",                   # fingerexo fit-moment-arms
 }
