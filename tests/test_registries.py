@@ -399,8 +399,15 @@ def _load_fit(path):
     assert not unknown, f"expected the muscles of {path.name} to be actuators of {cfg.model.name}; unknown: {unknown}"
 
 
+def _load_ensemble(path):
+    from fingerexo_cli.workflows.ensemble import load_ensemble
+
+    load_ensemble(path)
+
+
 LOADERS = {"trial": _load_trial, "study": _load_study, "optimisation": _load_optimisation,
-           "calibration": _load_calibration, "sensitivity": _load_sensitivity, "fit": _load_fit}
+           "calibration": _load_calibration, "sensitivity": _load_sensitivity, "fit": _load_fit,
+           "ensemble": _load_ensemble}
 
 # Which loader each shipped configs/*.yaml goes through (the command that reads it). A new YAML must be
 # added here: the test below fails for a file no loader covers.
@@ -417,6 +424,7 @@ CONFIG_KINDS = {
     "calibrate_paper.yaml": "calibration",       # fingerexo calibrate
     "calibrate_paper_rocking.yaml": "calibration",
     "calibrate_plausible.yaml": "calibration",
+    "ensemble_plausible.yaml": "ensemble",          # fingerexo ensemble
     "sensitivity.yaml": "sensitivity",           # fingerexo sensitivity
     "moment_arms.yaml": "fit",                   # fingerexo fit-moment-arms
 }

@@ -4,7 +4,8 @@ the file and the field, exit code 2).
 
 The kind is told by the file's keys: ``variants`` an experiment, ``variables`` or ``objective`` an
 optimisation (and a calibration), ``metrics`` with ``parameters`` a sensitivity study, ``muscles`` with
-``data`` a moment-arm fit, ``trial`` or ``sweep`` a study, anything else a trial.
+``data`` a moment-arm fit, ``calibration`` with ``members`` an ensemble, ``trial`` or ``sweep`` a study,
+anything else a trial.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from fingerexo_cli.batch.plan import check_trial_against_model, load_study, load_trial
 from fingerexo_cli.config.base import read_yaml
 from fingerexo_cli.config.study import is_study_dict
+from fingerexo_cli.workflows.ensemble import load_ensemble
 from fingerexo_cli.workflows.experiments import plan_experiment
 from fingerexo_cli.workflows.fidelity.workflow import check_fit
 from fingerexo_cli.workflows.optimise import load_optimization
@@ -29,6 +31,8 @@ def kind_of(data: dict) -> str:
         return "sensitivity"
     if "muscles" in data and "data" in data:
         return "fit"
+    if "calibration" in data and "members" in data:
+        return "ensemble"
     if is_study_dict(data):
         return "study"
     return "trial"
@@ -47,6 +51,9 @@ def validate_file(path: Path | str) -> str:
     if kind == "sensitivity":
         plan = load_sensitivity(path)
         return f"ok: sensitivity, {len(plan.points)} Morris points"
+    if kind == "ensemble":
+        plan = load_ensemble(path)
+        return f"ok: ensemble, {plan.spec.members} members of {plan.calibration.name}"
     if kind == "fit":
         cfg, _, _, points = check_fit(path)
         return f"ok: moment-arm fit, {len(cfg.muscles)} muscles, {len(points)} data points"
