@@ -396,11 +396,37 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
               model: Optional[Path] = typer.Option(None, "--model",
                                                    help="run everything on this model (e.g. models/finger_exo_rocking.xml)"),
               workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel cases (default: CPU count)"),
-              study: Optional[Path] = typer.Option(None, "--study", help="another stiffness study YAML (k1-k4 sweep)")):
+              study: Optional[Path] = typer.Option(None, "--study", help="another stiffness study YAML (k1-k4 sweep)"),
+              ensemble: Optional[Path] = typer.Option(None, "--ensemble",
+                                                      help="score every member of an ensemble table (fingerexo "
+                                                           "ensemble's ensemble.csv) and each finding across them")):
     """Rerun the paper's case study (healthy trial, six experiments, stiffness slice or --full grid) and score
-    it finding by finding: scorecard.csv and scorecard.json (holds / departs / calibrated)."""
-    from fingerexo_cli.workflows.reproduce import reproduce as run_reproduce
+    it finding by finding: scorecard.csv and scorecard.json (holds / departs / calibrated; with --ensemble:
+    holds_in of ensemble_size members, holds / departs / undetermined)."""
+    from fingerexo_cli.workflows.reproduce import reproduce as run_reproduce, reproduce_ensemble
 
+    if ensemble is not None:
+        if model is not None:
+            raise SpecError("--ensemble: the members are the models; leave out --model")
+        try:
+            result = reproduce_ensemble(out, ensemble, full=full, workers=workers, study=study,
+                                        log=lambda message: err_console.print(message, markup=False, highlight=False))
+        except KeyboardInterrupt:
+            err_console.print(f"interrupted; the members that finished are in {out}", markup=False,
+                              highlight=False, soft_wrap=True)
+            raise typer.Exit(code=130)
+        table = Table(title=f"paper findings over {len(result.members)} calibrations ({result.wall_s:.0f} s)")
+        for column in ("section", "finding", "paper", "ours (central)", "range", "holds in", "verdict"):
+            table.add_column(column, overflow="fold")
+        styles = {"holds": "green", "calibrated": "cyan", "departs": "red", "undetermined": "yellow"}
+        for f in result.findings:
+            table.add_row(f.section, f.finding, f.paper, f.ours_central, f"{f.ours_min:.3g} .. {f.ours_max:.3g}",
+                          f"{f.holds_in}/{f.ensemble_size}", f"[{styles.get(f.verdict, 'white')}]{f.verdict}[/]")
+        console.print(table)
+        counts = ", ".join(f"{n} {verdict}" for verdict, n in result.counts.items())
+        console.print(f"{len(result.findings)} findings: {counts}; {result.wall_s:.0f} s -> {out}", markup=False,
+                      highlight=False)
+        return
     try:
         result = run_reproduce(out, full=full, model=model, workers=workers, study=study,
                                log=lambda message: err_console.print(message, markup=False, highlight=False))
@@ -537,6 +563,25 @@ def calibrate(config: Path = typer.Argument(..., help="calibration YAML: an opti
                       highlight=False)
         for path in write_models(REPO_ROOT / "models"):
             console.print(f"wrote {path}", markup=False, highlight=False)
+
+
+@app.command()
+@clean_errors
+def ensemble(config: Path = typer.Argument(..., help="ensemble YAML: a calibration with priors, members, margin "
+                                                     "(configs/ensemble_plausible.yaml)"),
+             out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
+             from_run: Optional[Path] = typer.Option(None, "--from", help="an earlier run of the calibration to "
+                                                                          "draw from instead of running it"),
+             workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel evaluations")):
+    """Draw an ensemble of calibrations: the calibration's near-optimal fits, thinned for diversity, its most
+    central member marked; write ensemble.csv (for reproduce --ensemble)."""
+    from fingerexo_cli.workflows.ensemble import generate_ensemble
+
+    out = out or RESULTS / config.stem
+    table = generate_ensemble(config, out, from_run=from_run, workers=workers, progress=from_run is None,
+                              log=lambda message: console.print(message, markup=False, highlight=False))
+    console.print(f"{len(table)} members (central: member {int(table.loc[table['central'], 'member'].iloc[0])}) "
+                  f"-> {out / 'ensemble.csv'}", markup=False, highlight=False)
 
 
 @app.command()

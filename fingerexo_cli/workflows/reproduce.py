@@ -19,6 +19,7 @@ How a finding over the grid is measured (feasible designs only, ``status == ok``
 from __future__ import annotations
 
 import json
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -29,6 +30,7 @@ import pandas as pd
 import yaml
 
 from fingerexo_cli.errors import SpecError
+from fingerexo_cli.workflows.ensemble import member_models, read_table
 from fingerexo_cli.workflows.experiments import ExperimentResult, list_experiments, run_experiment
 from fingerexo_cli.batch.single import run_trial_to_folder
 from fingerexo_cli.batch.study import run_study
@@ -74,10 +76,15 @@ class ReproduceResult:
 
     @property
     def counts(self) -> dict[str, int]:
-        out: dict[str, int] = {}
-        for f in self.findings:
-            out[f.verdict] = out.get(f.verdict, 0) + 1
-        return out
+        return count_verdicts(self.findings)
+
+
+def count_verdicts(findings) -> dict[str, int]:
+    """How many findings have each verdict, in order of first appearance."""
+    out: dict[str, int] = {}
+    for f in findings:
+        out[f.verdict] = out.get(f.verdict, 0) + 1
+    return out
 
 
 def _pct(new: float, old: float) -> float:
@@ -434,3 +441,95 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
         files = write_scorecard(out, findings, extra)
         write_manifest(out / "manifest.json", {"full": full, "model": model_name}, extra)
     return ReproduceResult(out, findings, wall_s, model_name, study.name, files + [out / "manifest.json"])
+
+
+# --- the ensemble scorecard ------------------------------------------------------------------------------
+
+ENSEMBLE_VERDICTS = ("holds", "departs", "undetermined", "calibrated")
+_NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")   # not a name's digit (k3)
+
+
+@dataclass
+class EnsembleFinding:
+    key: str
+    section: str
+    finding: str
+    paper: str
+    verdict: str          # holds (in every member) | departs (in none) | undetermined | calibrated | not met
+    holds_in: int
+    ensemble_size: int
+    ours_min: float       # the first number of each member's "ours", over the ensemble
+    ours_max: float
+    ours_central: str     # the central member's "ours"
+    note: str = ""
+
+
+@dataclass
+class EnsembleResult:
+    out_dir: Path
+    findings: list[EnsembleFinding]
+    members: list[ReproduceResult]
+    wall_s: float
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return count_verdicts(self.findings)
+
+
+def _first_number(text: str) -> float:
+    match = _NUMBER.search(text or "")
+    return float(match.group()) if match else float("nan")
+
+
+def ensemble_findings(members: list[list[Finding]], central: int) -> list[EnsembleFinding]:
+    """Each finding over the members' scorecards: in how many it holds, and the verdict across them."""
+    n = len(members)
+    by_key = [{f.key: f for f in findings} for findings in members]
+    out = []
+    for first in members[central]:
+        rows = [m.get(first.key) for m in by_key]
+        verdicts = [r.verdict if r is not None else "departs" for r in rows]
+        holds_in = sum(v == "holds" for v in verdicts)
+        if len(set(verdicts)) == 1 and verdicts[0] not in ("holds", "departs"):
+            verdict = verdicts[0]              # a calibration target: calibrated (or not met) in every member
+        elif set(verdicts) <= {"calibrated", "not met"}:
+            verdict = "undetermined"
+        else:
+            verdict = "holds" if holds_in == n else "departs" if holds_in == 0 else "undetermined"
+        numbers = [_first_number(r.ours) for r in rows if r is not None]
+        finite = [x for x in numbers if np.isfinite(x)]
+        notes = sorted({r.note for r in rows if r is not None and r.note})
+        out.append(EnsembleFinding(first.key, first.section, first.finding, first.paper, verdict, holds_in, n,
+                                   float(min(finite)) if finite else float("nan"),
+                                   float(max(finite)) if finite else float("nan"), first.ours,
+                                   "; ".join(notes[:2])))
+    return out
+
+
+def reproduce_ensemble(out_dir: Path | str, table: Path | str, full: bool = False, workers: int | None = None,
+                       executor: str = "process", progress: bool = True, study: Path | str | None = None,
+                       log: Callable[[str], None] | None = None) -> EnsembleResult:
+    """The case study on every member of an ensemble table (``fingerexo ensemble``): each member's model
+    written from the table and scored (``member_NN/``), then every finding scored across them
+    (``scorecard.csv`` / ``.json`` with ``holds_in`` and ``ensemble_size``)."""
+    start = time.perf_counter()
+    log = log or (lambda message: None)
+    members_table = read_table(table)
+    central = int(np.flatnonzero(members_table["central"].astype(bool))[0]) if members_table["central"].any() else 0
+    with claimed_folder(out_dir, "reproduce") as out:
+        models = member_models(table, out / "models")
+        results = []
+        for k, model in enumerate(models):
+            log(f"member {k + 1} of {len(models)} ({model.name})")
+            results.append(reproduce(out / f"member_{k:02d}", full=full, model=model, workers=workers,
+                                     executor=executor, progress=progress, study=study))
+        findings = ensemble_findings([r.findings for r in results], central)
+        wall_s = time.perf_counter() - start
+        extra = {"ensemble": str(Path(table).resolve()), "ensemble_size": len(models), "central_member": central,
+                 "study": results[0].study if results else "", "wall_s": wall_s}
+        fields = list(EnsembleFinding.__dataclass_fields__)
+        write_csv(out / "scorecard.csv", pd.DataFrame([asdict(f) for f in findings], columns=fields), index=False)
+        write_text(out / "scorecard.json", json.dumps({**extra, "findings": [asdict(f) for f in findings]},
+                                                      indent=2, default=str))
+        write_manifest(out / "manifest.json", {"full": full, "ensemble": str(table)}, extra)
+    return EnsembleResult(out, findings, results, wall_s)
