@@ -118,3 +118,43 @@ def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the
     # and the better-recovered patient tracks better at MCP, the joint the device drives hardest
     # (measured RMS 7.0 -> 1.1 deg; PIP 2.9 -> 0.36 and DIP 6.4 -> 0.45 deg)
     assert high["rms_deg_mcp"] < low["rms_deg_mcp"]
+
+
+def _central_member(fpmax: float | None = None) -> list[str]:
+    """Design overrides giving the calibration ensemble's central member (models/ensemble_plausible.csv),
+    optionally with the cables' pretension (exotendon_fpmax) replaced."""
+    import pandas as pd
+
+    from tests.conftest import MODELS
+
+    table = pd.read_csv(MODELS / "ensemble_plausible.csv")
+    row = table[table["central"]].iloc[0]
+    values = {c: float(row[c]) for c in table.columns if c.startswith("design.")}
+    if fpmax is not None:
+        values["design.exotendon_fpmax"] = fpmax
+    return [f"{name}={value!r}" for name, value in values.items()]
+
+
+def test_an_impedance_device_holds_a_plausible_patient_whose_cables_carry_no_pretension():
+    """The ensemble's central member (a plausible finger) with the device at 1 kHz, no reserves, finger
+    sensing, 2 s of the healthy motion: with its calibrated cable pretension (exotendon_fpmax 0.52 of
+    180 N) the device does not hold it (measured: K 0.2 and 1.0 leave the 10 deg guard at 0.33 / 0.86 s,
+    K 0.5 ends with RMS 2.5 / 4.6 / 5.8 deg, the cables at 54-83 N); without pretension the same device
+    tracks it at K 0.2, 0.5 and 1 (measured RMS <= 1.2 deg, the cables at 3.5-4.3 N), and its healthy CMC
+    still carries 14.7 N in the exotendons (16.7 with the pretension)."""
+    base = ["cmc.reserve_joints=[]"] + DEVICE + ["device.controller=impedance"]
+
+    def run(K, fpmax=None):
+        path = CONFIGS / "healthy.yaml"
+        data = read_trial_dict(path, ["trajectory.duration_s=2.0"] + base + _central_member(fpmax)
+                               + [f"device.gains.stiffness_Nm_per_rad={K}"])
+        return run_trial(trial_from_dict(data, path, path.parent), want_series=False).metrics
+
+    preloaded = run(0.5)
+    assert preloaded["status"] != "ok" or max(preloaded[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) > 2.5
+    for K in (0.2, 0.5, 1.0):
+        m = run(K, fpmax=0.0)
+        assert m["status"] == "ok", (K, m["reason"])
+        for joint in ("mcp", "pip", "dip"):
+            assert m[f"rms_deg_{joint}"] <= 2.5, (K, joint)
+        assert m["device_mean_tension_N"] < 0.2 * preloaded["device_mean_tension_N"]
