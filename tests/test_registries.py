@@ -425,6 +425,7 @@ CONFIG_KINDS = {
     "calibrate_paper_rocking.yaml": "calibration",
     "calibrate_plausible.yaml": "calibration",
     "ensemble_plausible.yaml": "ensemble",          # fingerexo ensemble
+    "ensemble_no_pretension.yaml": "ensemble",
     "sensitivity.yaml": "sensitivity",           # fingerexo sensitivity
     "moment_arms.yaml": "fit",                   # fingerexo fit-moment-arms
 }

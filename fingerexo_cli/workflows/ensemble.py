@@ -16,7 +16,10 @@ Generation (deterministic for a given calibration file, whose seed fixes the run
 3. thinned by farthest-point sampling (Gonzalez 1985) in the space of the values scaled by their prior
    SDs: the best first, then each time the candidate farthest from every member chosen so far;
 4. the most central member (least mean scaled distance to the others, the medoid) is marked ``central``:
-   the one a single default model would be.
+   the one a single default model would be;
+5. ``set`` replaces design values in every member (the same fits with one assumption changed: a what-if
+   whose members are no longer the calibration's optima; the table's metrics are then the calibration's,
+   not the members').
 
 Output: ``ensemble.csv`` (member, central, eval, every design value, objective, prior_term, score and the
 metrics the calibration constrains) and ``manifest.json``. :func:`member_models` writes each member's
@@ -52,6 +55,9 @@ class EnsembleSpec(Strict):
     calibration: str = Field(description="calibration YAML (relative to this file's folder)")
     members: int = Field(8, description="number of fits in the ensemble", ge=2, le=64)
     margin: float = Field(3.0, description="near-optimal: objective within this of the best feasible one", gt=0)
+    set: dict[str, float] = Field(default_factory=dict,
+                                  description="design.* values replaced in every member after the selection: the "
+                                              "same fits with one assumption changed (a what-if, not a refit)")
 
 
 @dataclass
@@ -73,6 +79,14 @@ def load_ensemble(path: Path | str) -> EnsemblePlan:
                         "is drawn from a calibration regularised by priors")
     if not all(name.startswith(DESIGN_PREFIX) for name in plan.spec.variables):
         raise SpecError(f"{path}: field 'calibration': every variable of {spec.calibration} must be a design.* value")
+    for name, value in spec.set.items():
+        field = name[len(DESIGN_PREFIX):]
+        if not name.startswith(DESIGN_PREFIX) or field not in anatomy.DESIGN_BOUNDS:
+            raise SpecError(f"{path}: field 'set.{name}': not a design value (allowed: "
+                            f"{', '.join(DESIGN_PREFIX + n for n in anatomy.DESIGN_BOUNDS)})")
+        low, high, why = anatomy.DESIGN_BOUNDS[field]
+        if not low <= value <= high:
+            raise SpecError(f"{path}: field 'set.{name}': {value:g} is outside [{low:g}, {high:g}] ({why})")
     return EnsemblePlan(path=path, spec=spec, calibration=calibration)
 
 
@@ -150,7 +164,9 @@ def generate_ensemble(config: Path | str, out_dir: Path | str, from_run: Path | 
     scales.update({name: (v.high - v.low) / 4.0 for name, v in calibration.spec.variables.items() if name not in scales})
     table = select_members(rows, scales, plan.spec.members, plan.spec.margin)
     table.insert(2, "topology", topology)
-    keep = (["member", "central", "topology", "eval"] + list(calibration.spec.variables)
+    for name, value in plan.spec.set.items():
+        table[name] = float(value)
+    keep = (["member", "central", "topology", "eval"] + list(calibration.spec.variables) + list(plan.spec.set)
             + ["objective", "prior_term", "score"]
             + [m for m in calibration.spec.objective.targets]
             + [c.metric for c in calibration.spec.constraints])

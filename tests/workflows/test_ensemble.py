@@ -159,3 +159,23 @@ def test_reproduce_ensemble_scores_every_finding_on_every_member(tmp_path):
         assert row["verdict"] == expected, row["key"]
     assert json.loads((out / "scorecard.json").read_text())["ensemble_size"] == 2
     assert "holds in" in result.output
+
+
+def test_the_no_pretension_what_if_is_the_same_fits_with_the_pretension_at_its_prior(tmp_path):
+    generate_ensemble(CONFIGS / "ensemble_no_pretension.yaml", tmp_path / "out", from_run=SHIPPED_RUN)
+    what_if = pd.read_csv(tmp_path / "out" / "ensemble.csv")
+    pd.testing.assert_frame_equal(what_if, pd.read_csv(MODELS / "ensemble_no_pretension.csv"))
+    plausible = pd.read_csv(SHIPPED_TABLE)
+    assert (what_if["design.exotendon_fpmax"] == 0.0).all()
+    others = [c for c in plausible.columns if c.startswith("design.") and c != "design.exotendon_fpmax"]
+    pd.testing.assert_frame_equal(what_if[others], plausible[others])
+
+
+@pytest.mark.parametrize("edit, field", [({"set": {"design.nope": 1.0}}, "set.design.nope"),
+                                         ({"set": {"design.exotendon_fpmax": 7.0}}, "set.design.exotendon_fpmax")])
+def test_a_bad_set_in_an_ensemble_is_one_line(tmp_path, edit, field):
+    config = tmp_path / "ensemble.yaml"
+    config.write_text(yaml.safe_dump({"calibration": str(CONFIGS / "calibrate_plausible.yaml"), "members": 4, **edit}))
+    result = runner.invoke(app, ["validate", str(config)])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert str(config) in result.output and field in result.output
