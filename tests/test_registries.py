@@ -426,6 +426,8 @@ CONFIG_KINDS = {
     "calibrate_plausible.yaml": "calibration",
     "ensemble_plausible.yaml": "ensemble",          # fingerexo ensemble
     "ensemble_no_pretension.yaml": "ensemble",
+    "calibrate_plausible_rocking.yaml": "calibration",
+    "ensemble_plausible_rocking.yaml": "ensemble",
     "sensitivity.yaml": "sensitivity",           # fingerexo sensitivity
     "moment_arms.yaml": "fit",                   # fingerexo fit-moment-arms
 }

@@ -52,24 +52,31 @@ def test_scaling_by_the_prior_sd_decides_what_is_far():
     assert list(narrow_b["eval"]) == [0, 2]
 
 
-def test_the_shipped_ensemble_regenerates_from_its_config_and_its_calibration_run(tmp_path):
-    table = generate_ensemble(CONFIGS / "ensemble_plausible.yaml", tmp_path / "out", from_run=SHIPPED_RUN)
-    shipped = pd.read_csv(SHIPPED_TABLE)
+SHIPPED = [("ensemble_plausible.yaml", "ensemble_plausible.csv", "calibrate_plausible", "calibrate_plausible.yaml"),
+           ("ensemble_plausible_rocking.yaml", "ensemble_plausible_rocking.csv", "calibrate_plausible_rocking",
+            "calibrate_plausible_rocking.yaml")]
+
+
+@pytest.mark.parametrize("config, table_name, run, _", SHIPPED, ids=["strapped", "rocking"])
+def test_the_shipped_ensemble_regenerates_from_its_config_and_its_calibration_run(tmp_path, config, table_name, run, _):
+    table = generate_ensemble(CONFIGS / config, tmp_path / "out", from_run=REPO / "data" / run)
+    shipped = pd.read_csv(MODELS / table_name)
     regenerated = pd.read_csv(tmp_path / "out" / "ensemble.csv")
     pd.testing.assert_frame_equal(regenerated, shipped)
     assert len(table) == 8 and table["central"].sum() == 1
 
 
-def test_every_member_of_the_shipped_ensemble_meets_the_calibration_constraints():
+@pytest.mark.parametrize("_, table_name, __, calibration", SHIPPED, ids=["strapped", "rocking"])
+def test_every_member_of_the_shipped_ensemble_meets_the_calibration_constraints(_, table_name, __, calibration):
     """Each member's model, regenerated from the table, run through the calibration's own trial: status ok
     and every constraint (tracking, reserves, the relaxed finger flexed in range, the device at zero
     command in range) met, with the metrics the table records."""
     from fingerexo_cli.batch.plan import trial_from_dict, trial_with
     from fingerexo_cli.sim.trial import run_trial
 
-    plan = load_optimization(CONFIGS / "calibrate_plausible.yaml")
-    table = pd.read_csv(SHIPPED_TABLE)
-    designs = {tuple(sorted(member_design(r, "strapped").as_dict().items())) for r in table.to_dict("records")}
+    plan = load_optimization(CONFIGS / calibration)
+    table = pd.read_csv(MODELS / table_name)
+    designs = {tuple(sorted(member_design(r, r["topology"]).as_dict().items())) for r in table.to_dict("records")}
     assert len(designs) == len(table) == 8                  # eight different fits
     for row in table.to_dict("records"):
         values = {k: row[k] for k in plan.spec.variables}
