@@ -40,12 +40,11 @@ from fingerexo_cli.config.base import Strict, load_yaml_as, resolve_paths
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.io.store import claimed_folder, write_csv, write_manifest, write_text
 from fingerexo_cli.model import anatomy
-from fingerexo_cli.model.calibration import model_topology
+from fingerexo_cli.model.calibration import DESIGN_PREFIX, model_topology
 from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.workflows.optimise import load_optimization, run_optimization
 
 TABLE_FILE = "ensemble.csv"
-DESIGN_PREFIX = "design."
 
 
 class EnsembleSpec(Strict):
