@@ -330,6 +330,7 @@ def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer,
 
 
 _LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 
 
 def limit_torque(m: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
@@ -340,14 +341,14 @@ def limit_torque(m: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.
     n = int(data.nefc)
     if n == 0:
         return out
-    rows = np.flatnonzero(data.efc_type[:n] == _LIMIT_JOINT)
-    if rows.size:
-        joints = data.efc_id[rows]
-        simple = m.jnt_type[joints] >= int(mujoco.mjtJoint.mjJNT_SLIDE)
-        rows, joints = rows[simple], joints[simple]
-        q = data.qpos[m.jnt_qposadr[joints]]
-        sign = np.where(q < m.jnt_range[joints].mean(axis=1), 1.0, -1.0)
-        np.add.at(out, m.jnt_dofadr[joints], sign * data.efc_force[rows])
+    efc_id, efc_force = data.efc_id, data.efc_force
+    for row in np.flatnonzero(data.efc_type[:n] == _LIMIT_JOINT):  # a few rows: scalar reads, no per-call arrays
+        joint = efc_id[row]
+        if m.jnt_type[joint] < _SLIDE:
+            continue
+        lo, hi = m.jnt_range[joint]
+        sign = 1.0 if data.qpos[m.jnt_qposadr[joint]] < 0.5 * (lo + hi) else -1.0
+        out[m.jnt_dofadr[joint]] += sign * efc_force[row]
     return out
 
 
