@@ -8,16 +8,26 @@
 #   (>= 5 deg) inside its range (Lee & Jung 2014, Int J Occup Saf Ergon 20:91: relaxed fingers rest
 #   flexed, PIP the most), and with the device donned at zero command no joint leaves its range (the
 #   trial's plausibility: true reports both, from raw MuJoCo holds: fingerexo_cli/model/plausibility.py).
+# * co-contraction bounded by the finger's tendon forces in free motion: no muscle's tension above 34 N,
+#   the largest flexor tendon force measured in vivo in active unresisted finger motion (Schuind et al.
+#   1992, J Hand Surg 17A:291: up to 3.5 kgf; Kursa et al. 2006, J Orthop Res 24:763: mean FDP 1.3-4.0 N,
+#   FDS 1.3-8.5 N). A bound on gross / net torque has no sourced figure: the net torque of a slow free
+#   motion is a few N mm, so physiological co-activation alone makes that ratio large;
+# * the cables carry no passive force (design.exotendon_fpmax = 0, fixed, not fitted): the exotendons
+#   stand for the device's linear actuators, which "generate a wide range of forces" (Agarwal et al.
+#   2016 §3.1) from zero; a musculotendon's passive force-length curve has no counterpart on a cable
+#   drive, whose only preload is what keeps a cable taut (the device controllers' 0.5 N floor). Fitted
+#   (calibrate_plausible_pretension.yaml) it went to 0.52 of 180 N: with the motors off TFD then pulls
+#   17.8 N on the straight finger and TE 9.9 N on the flexed one, which no error-driven device balances.
 # Nothing from the experiments or the stiffness grid enters: those are the predictions.
 # This is configs/calibrate_plausible.yaml on the rocking topology (only the model differs; its strap
 # damping keeps its prior).
-# Run: fingerexo calibrate configs/calibrate_plausible_rocking.yaml
+# Run: fingerexo calibrate configs/calibrate_plausible_rocking.yaml --out data/calibrate_plausible_rocking
 description: "Healthy-trial calibration of the unpublished design values, with priors and physiological constraints (rocking)"
 trial: healthy.yaml
-overrides: [plausibility=true, model=../models/finger_exo_rocking.xml]
+overrides: [plausibility=true, design.exotendon_fpmax=0.0, model=../models/finger_exo_rocking.xml]
 variables:
   design.exotendon_f0_N: {low: 10, high: 200}
-  design.exotendon_fpmax: {low: 0.0, high: 1.3}
   design.exotendon_range_centre: {low: 0.8, high: 1.3}
   design.pulley_scale: {low: 0.5, high: 1.5}
   design.pip_dip_stiffness_scale: {low: 0.5, high: 4.0}
@@ -35,7 +45,6 @@ objective:
     mean_muscle_excitation: {value: 0.05, weight: 100.0}
   priors:
     design.exotendon_f0_N: {mean: 60.0, sd: 47.5, source: "prior design [ASSUMED]; SD: bounds 10-200 N (small linear actuators / series-elastic cable drives)"}
-    design.exotendon_fpmax: {mean: 0.0, sd: 0.325, source: "prior: no pretension [ASSUMED]; SD: bounds 0-1.3 (MuJoCo's muscle default)"}
     design.exotendon_range_centre: {mean: 1.0, sd: 0.125, source: "prior: optimal length mid-range (paper §3.1); SD: bounds 0.8-1.3"}
     design.pulley_scale: {mean: 1.0, sd: 0.25, source: "prior radii [ASSUMED, sized]; SD: bounds 0.5-1.5 (guides that fit on a finger)"}
     design.pip_dip_stiffness_scale: {mean: 1.0, sd: 0.875, source: "prior: K_MCP (PMC7775510) scaled by moment arm squared; SD: bounds 0.5-4 (no PIP/DIP data)"}
@@ -54,11 +63,15 @@ constraints:
   - {metric: relaxed_finger_min_flexion_deg, min: 5.0}
   - {metric: relaxed_finger_past_range_deg, max: 2.0}
   - {metric: rest_past_range_deg, max: 2.0}
+  - {metric: peak_muscle_force_N, max: 34.3}
 require_ok: true
 penalty: 1000.0
-n_trials: 600
+n_trials: 800
 seed: 0
-sampler: tpe
+# CMA-ES (Hansen 2016) from the priors' centres, then the compass search: on this calibration, from the
+# same seed and budget, TPE + compass ended at objective 80.2 and CMA-ES + compass at 44.4 (strapped,
+# measured 2026-12-20): the regularised objective is smooth enough for a local evolution strategy.
+sampler: cmaes
 n_startup_trials: 60
 refine_fraction: 0.3
 refine_step: 0.1

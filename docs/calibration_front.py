@@ -1,7 +1,7 @@
 """The trade-off of a calibration run with priors: target error against implausibility (the priors'
 term), its non-dominated front, and the old calibration's point, as a figure and a printed table.
 
-    python docs/calibration_front.py results/calibrate_plausible docs/figures/calibration_front.png
+    python docs/calibration_front.py data/calibrate_plausible docs/figures/calibration_front.png --members
 
 Target term: the objective less the priors' term (sum of weight x squared relative target errors);
 prior term: sum of ((x - mean) / sd)^2 over the values. Only feasible evaluations (tracking, reserves
@@ -35,13 +35,10 @@ def front(rows: pd.DataFrame) -> pd.DataFrame:
     return ordered.loc[keep]
 
 
-def shipped_point(spec: dict) -> tuple[float, float, float] | None:
-    """(prior term, target term, relaxed PIP deg) of the shipped default's [CAL] values under ``spec``'s
-    objective (its targets from the calibration's recorded metrics; PIP from models/finger.xml)."""
-    import mujoco
-
+def default_point(spec: dict) -> tuple[float, float] | None:
+    """(prior term, target term) of the default model's [CAL] values (the ensemble's central member) under
+    ``spec``'s objective, from the metrics the calibration record holds."""
     from fingerexo_cli.model import anatomy
-    from fingerexo_cli.model.plausibility import hold
 
     entry = json.loads(anatomy.CALIBRATION_FILE.read_text())["topologies"].get(anatomy.DEFAULT_TOPOLOGY)
     if entry is None:
@@ -51,8 +48,7 @@ def shipped_point(spec: dict) -> tuple[float, float, float] | None:
                 for k, p in spec["objective"]["priors"].items())
     target = sum(t["weight"] * ((entry["metrics"][m] - t["value"]) / t["value"]) ** 2
                  for m, t in spec["objective"]["targets"].items())
-    finger = mujoco.MjModel.from_xml_path(str(Path(__file__).resolve().parents[1] / "models" / "finger.xml"))
-    return float(prior), float(target), float(hold(finger, {}).final_deg[1])
+    return float(prior), float(target)
 
 
 def main(run_dir: str, figure: str) -> None:
@@ -71,12 +67,15 @@ def main(run_dir: str, figure: str) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     ax.scatter(feasible["prior_term"], feasible["target_term"], s=8, color="0.7", label="feasible evaluations")
     ax.plot(edge["prior_term"], edge["target_term"], "o-", color="C0", label="non-dominated front")
-    shipped = shipped_point(spec)
+    ensemble = Path(__file__).resolve().parents[1] / "models" / "ensemble_plausible.csv"
+    if ensemble.is_file() and len(sys.argv) > 3:
+        members = pd.read_csv(ensemble)
+        ax.plot(members["prior_term"], members["objective"] - members["prior_term"], "s", mfc="none", color="C2",
+                ms=6, label="ensemble members")
+    shipped = default_point(spec)
     if shipped is not None:
-        ax.plot(*shipped[:2], "x", color="C3", ms=9, mew=2,
-                label=f"shipped [CAL] values (relaxed PIP {shipped[2]:.1f} deg: infeasible here)")
-        print(f"shipped [CAL] values: prior term {shipped[0]:.2f}, target term {shipped[1]:.4f}, "
-              f"relaxed finger PIP {shipped[2]:.1f} deg")
+        ax.plot(*shipped, "x", color="C3", ms=9, mew=2, label="default model (the ensemble's central member)")
+        print(f"default [CAL] values: prior term {shipped[0]:.2f}, target term {shipped[1]:.4f}")
     within = 3 * targets[TARGETS[0]]["weight"] * 0.25 ** 2
     ax.axhline(within, color="C3", lw=0.8, ls="--", label="all three targets 25 % off")
     ax.set_xlabel("prior term  sum ((x - mean) / sd)^2")

@@ -572,16 +572,42 @@ def ensemble(config: Path = typer.Argument(..., help="ensemble YAML: a calibrati
              out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
              from_run: Optional[Path] = typer.Option(None, "--from", help="an earlier run of the calibration to "
                                                                           "draw from instead of running it"),
-             workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel evaluations")):
+             workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel evaluations"),
+             apply: bool = typer.Option(False, "--apply", help="record the central member as the model's [CAL] "
+                                                               "values and regenerate models/")):
     """Draw an ensemble of calibrations: the calibration's near-optimal fits, thinned for diversity, its most
-    central member marked; write ensemble.csv (for reproduce --ensemble)."""
-    from fingerexo_cli.workflows.ensemble import generate_ensemble
+    central member marked; write ensemble.csv (for reproduce --ensemble); --apply makes the central member
+    the default model."""
+    from fingerexo_cli.model.calibration import record_member
+    from fingerexo_cli.model.generate import write_models
+    from fingerexo_cli.workflows.ensemble import generate_ensemble, load_ensemble
 
     out = out or RESULTS / config.stem
+    plan = load_ensemble(config)
+    if apply and plan.spec.set:
+        raise SpecError(f"{config}: --apply: a what-if ensemble (field 'set') is not a calibration; its central "
+                        "member is not recorded as the model's values")
     table = generate_ensemble(config, out, from_run=from_run, workers=workers, progress=from_run is None,
                               log=lambda message: console.print(message, markup=False, highlight=False))
     console.print(f"{len(table)} members (central: member {int(table.loc[table['central'], 'member'].iloc[0])}) "
                   f"-> {out / 'ensemble.csv'}", markup=False, highlight=False)
+    if apply:
+        from fingerexo_cli.workflows.optimise import load_optimization
+
+        calibration = load_optimization(plan.calibration)
+        entry = record_member(table, str(table["topology"].iloc[0]), _repo_relative(config),
+                              _repo_relative(plan.calibration), calibration.spec.objective.model_dump(mode="json")["targets"])
+        console.print(f"recorded the central member {entry['member']} as the [CAL] values of "
+                      f"'{table['topology'].iloc[0]}'", markup=False, highlight=False)
+        for path in write_models(REPO_ROOT / "models"):
+            console.print(f"wrote {path}", markup=False, highlight=False)
+
+
+def _repo_relative(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
 
 
 @app.command()

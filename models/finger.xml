@@ -27,21 +27,21 @@
       <geom name="secondmc_bone" type="capsule" fromto="0 0.03 0 0.0031509 -0.0254187 0.003258" size="0.009" class="bone"/>
       <geom name="wrap_2ndmcp" type="cylinder" size="0.005 0.005" pos="0.0059 -0.0304 -0.0006" quat="0.5873232 -0.2290417 -0.6604273 0.4079549" class="wrap"/>
       <site name="wrap_2ndmcp_side" pos="0.007541462 -0.03665387 -0.005311129" class="wrapside"/>
-      <site name="FDSI_forearm" pos="-0.005795 0.2721937 -0.018902" class="muscle_pt"/>
+      <site name="FDSI_forearm" pos="-0.005795 0.2838278 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P0" pos="-0.005795 0.02396 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P1" pos="-0.00407 -0.00025 -0.00479" class="muscle_pt"/>
       <site name="FDSI_P2" pos="0.00304 -0.02206 -0.00579" class="muscle_pt"/>
-      <site name="FDPI_forearm" pos="-0.005725 0.2762171 -0.017152" class="muscle_pt"/>
+      <site name="FDPI_forearm" pos="-0.005725 0.2854592 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P0" pos="-0.005725 0.02594 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P1" pos="-0.00432 0.00663 -0.00248" class="muscle_pt"/>
       <site name="FDPI_P2" pos="0.0042 -0.02262 -0.00499" class="muscle_pt"/>
-      <site name="EDCI_forearm" pos="0.00474 0.3150051 0.01293" class="muscle_pt"/>
+      <site name="EDCI_forearm" pos="0.00474 0.2959303 0.01293" class="muscle_pt"/>
       <site name="EDCI_P0" pos="0.00474 -0.02656 0.01293" class="muscle_pt"/>
-      <site name="EIP_forearm" pos="-0.01081 0.1453648 0.00681" class="muscle_pt"/>
+      <site name="EIP_forearm" pos="-0.01081 0.1315843 0.00681" class="muscle_pt"/>
       <site name="EIP_P0" pos="-0.01081 0.01528 0.00681" class="muscle_pt"/>
       <site name="EIP_P1" pos="0.00441 -0.02602 0.01285" class="muscle_pt"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
-        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.260018" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.22484" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
@@ -57,7 +57,7 @@
         <site name="EIP_P2" pos="0.00171 -0.01033 0.00947" class="muscle_pt"/>
         <site name="EIP_P3" pos="0.00714 -0.04133 0.01413" class="muscle_pt"/>
         <body name="midph" pos="0.007517 -0.041273 0.007326">
-          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0289166" damping="0.000688645" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0154207" damping="0.000502892" springref="0.0279884" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
@@ -71,7 +71,7 @@
           <site name="EIP_P5" pos="0.00115 -0.00899 0.00597" class="muscle_pt"/>
           <site name="EIP_P6" pos="0.00294 -0.02043 0.00377" class="muscle_pt"/>
           <body name="distph" pos="0.003333 -0.024888 0.00122">
-            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0183501" damping="0.00044041" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.00978582" damping="0.000321615" springref="0.0279884" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
             <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
@@ -131,9 +131,9 @@
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="160.729" lengthrange="0.3416828 0.3825407" range="0.8029954 1.295006" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 161.614 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="FDPI" tendon="FDPI_path" force="178.824" lengthrange="0.3498459 0.3940547" range="0.7425896 1.337259" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 180.167 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.294641 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="EDCI" tendon="EDCI_path" force="48.1227" lengthrange="0.407494 0.4399042" range="1.135319 1.598958" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 48.1887 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.328131 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="EIP" tendon="EIP_path" force="56.9533" lengthrange="0.2494293 0.2811581" range="1.024417 1.566073" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 57.267 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.189422 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
+    <muscle name="FDSI" tendon="FDSI_path" force="153.906" lengthrange="0.3533169 0.3941748" range="0.9430934 1.435104" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 154.754 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="FDPI" tendon="FDPI_path" force="171.233" lengthrange="0.359088 0.4032968" range="0.8108913 1.40556" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 172.519 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.298805 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="EDCI" tendon="EDCI_path" force="46.08" lengthrange="0.3884192 0.4208294" range="0.5422396 1.005879" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 46.1432 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.350514 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="EIP" tendon="EIP_path" force="54.5357" lengthrange="0.2356488 0.2673776" range="0.5758851 1.117541" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 54.8361 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.201915 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
   </actuator>
 </mujoco>

@@ -6,8 +6,8 @@
     <flag contact="disable"/>
   </option>
   <custom>
-    <numeric name="misalignment_mm" data="6.57105"/>
-    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 131.268063353032, &quot;exotendon_fpmax&quot;: 0.12834462859908122, &quot;exotendon_range_centre&quot;: 1.2685999682215352, &quot;k4_axial_mm&quot;: 8.0, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.571050617946491, &quot;muscle_f0_scale&quot;: 2.6390313511480774, &quot;pip_dip_springref_deg&quot;: 0.0, &quot;pip_dip_stiffness_scale&quot;: 1.9505005516561649, &quot;pulley_scale&quot;: 0.9694941163218005, &quot;spring_post_mm&quot;: 3.0, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.857429150168587, &quot;topology&quot;: &quot;strapped&quot;, &quot;wrist_flexion_deg&quot;: 10.239312423408647}"/>
+    <numeric name="misalignment_mm" data="4.61148"/>
+    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 176.5807307424186, &quot;exotendon_fpmax&quot;: 0.0, &quot;exotendon_range_centre&quot;: 0.9811450112569826, &quot;k4_axial_mm&quot;: 13.034692981492226, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 4.61147778792469, &quot;muscle_f0_scale&quot;: 2.5270106032056168, &quot;pip_dip_springref_deg&quot;: 1.6036159319314471, &quot;pip_dip_stiffness_scale&quot;: 1.0401695962733393, &quot;pulley_scale&quot;: 0.6917408140011803, &quot;spring_post_mm&quot;: 5.061668443085594, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.33687411879860896, &quot;topology&quot;: &quot;strapped&quot;, &quot;wrist_flexion_deg&quot;: -44.661604104541276}"/>
   </custom>
   <size nuser_site="3"/>
   <default>
@@ -30,43 +30,43 @@
       <inertial pos="0 -0.02 0" mass="0.02" diaginertia="1e-6 1e-6 1e-6"/>
       <geom name="secondmc_bone" type="capsule" fromto="0 0.03 0 0.0031509 -0.0254187 0.003258" size="0.009" class="bone"/>
       <geom name="wrap_2ndmcp" type="cylinder" size="0.005 0.005" pos="0.0059 -0.0304 -0.0006" quat="0.5873232 -0.2290417 -0.6604273 0.4079549" class="wrap"/>
-      <geom name="TFD_pulley_proxph" type="cylinder" size="0.00484747 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
-      <geom name="TFP_pulley_proxph" type="cylinder" size="0.0106644 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
-      <geom name="TE_pulley_proxph" type="cylinder" size="0.0116339 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFD_pulley_proxph" type="cylinder" size="0.0034587 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFP_pulley_proxph" type="cylinder" size="0.00760915 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TE_pulley_proxph" type="cylinder" size="0.00830089 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
       <site name="wrap_2ndmcp_side" pos="0.007541462 -0.03665387 -0.005311129" class="wrapside"/>
-      <site name="FDSI_forearm" pos="-0.005795 0.2721937 -0.018902" class="muscle_pt"/>
+      <site name="FDSI_forearm" pos="-0.005795 0.2838278 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P0" pos="-0.005795 0.02396 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P1" pos="-0.00407 -0.00025 -0.00479" class="muscle_pt"/>
       <site name="FDSI_P2" pos="0.00304 -0.02206 -0.00579" class="muscle_pt"/>
-      <site name="FDPI_forearm" pos="-0.005725 0.2762171 -0.017152" class="muscle_pt"/>
+      <site name="FDPI_forearm" pos="-0.005725 0.2854592 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P0" pos="-0.005725 0.02594 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P1" pos="-0.00432 0.00663 -0.00248" class="muscle_pt"/>
       <site name="FDPI_P2" pos="0.0042 -0.02262 -0.00499" class="muscle_pt"/>
-      <site name="EDCI_forearm" pos="0.00474 0.3150051 0.01293" class="muscle_pt"/>
+      <site name="EDCI_forearm" pos="0.00474 0.2959303 0.01293" class="muscle_pt"/>
       <site name="EDCI_P0" pos="0.00474 -0.02656 0.01293" class="muscle_pt"/>
-      <site name="EIP_forearm" pos="-0.01081 0.1453648 0.00681" class="muscle_pt"/>
+      <site name="EIP_forearm" pos="-0.01081 0.1315843 0.00681" class="muscle_pt"/>
       <site name="EIP_P0" pos="-0.01081 0.01528 0.00681" class="muscle_pt"/>
       <site name="EIP_P1" pos="0.00441 -0.02602 0.01285" class="muscle_pt"/>
-      <site name="k3_base" pos="0.003164555 -0.02715554 0.0100917" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-      <site name="k4_base" pos="0.008152086 -0.02735302 0.01038417" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+      <site name="k3_base" pos="0.003264887 -0.02747984 0.008161757" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+      <site name="k4_base" pos="0.008252418 -0.02767732 0.008454227" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
       <site name="TFD_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
-      <site name="TFD_proxph_in" pos="0.001865224 -0.01903031 -4.377438e-05" class="exo_pt"/>
-      <site name="TFD_pulley_proxph_side" pos="0.003902799 -0.0295417 -0.004108825" class="wrapside"/>
+      <site name="TFD_proxph_in" pos="0.002110356 -0.02037623 0.0001951283" class="exo_pt"/>
+      <site name="TFD_pulley_proxph_side" pos="0.003831692 -0.02931187 -0.002741056" class="wrapside"/>
       <site name="TFP_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
-      <site name="TFP_proxph_in" pos="0.0008384716 -0.0133928 -0.001044438" class="exo_pt"/>
-      <site name="TFP_pulley_proxph_side" pos="0.004200633 -0.03050436 -0.009837844" class="wrapside"/>
+      <site name="TFP_proxph_in" pos="0.00137776 -0.01635383 -0.0005188524" class="exo_pt"/>
+      <site name="TFP_pulley_proxph_side" pos="0.0040442 -0.02999873 -0.00682875" class="wrapside"/>
       <site name="TE_origin" pos="-0.007192006 0.03023698 -0.004731744" class="exo_pt"/>
-      <site name="TE_proxph_in" pos="0.0004625419 -0.01179124 0.002728309" class="exo_pt"/>
-      <site name="TE_pulley_proxph_side" pos="0.002751727 -0.0258212 0.01803268" class="wrapside"/>
+      <site name="TE_proxph_in" pos="0.001050857 -0.01502146 0.003301675" class="exo_pt"/>
+      <site name="TE_pulley_proxph_side" pos="0.002922383 -0.02637279 0.01475003" class="wrapside"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
-        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.260018" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.22484" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
         <geom name="pulley_FDSI_pip" type="cylinder" size="0.008023 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <geom name="pulley_FDPI_pip" type="cylinder" size="0.006836 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
-        <geom name="TFD_pulley_midph" type="cylinder" size="0.0106644 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
-        <geom name="TE_pulley_midph" type="cylinder" size="0.00581696 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TFD_pulley_midph" type="cylinder" size="0.00760915 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TE_pulley_midph" type="cylinder" size="0.00415044 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <site name="wrap_secondpm_side" pos="0.007141593 -0.03954155 0.01299417" class="wrapside"/>
         <site name="pulley_FDSI_pip_side" pos="0.004521447 -0.0421922 -0.003241869" class="wrapside"/>
         <site name="pulley_FDPI_pip_side" pos="0.004843995 -0.04209322 -0.002103969" class="wrapside"/>
@@ -76,8 +76,8 @@
         <site name="EDCI_P2" pos="0.00771 -0.04191 0.01399" class="muscle_pt"/>
         <site name="EIP_P2" pos="0.00171 -0.01033 0.00947" class="muscle_pt"/>
         <site name="EIP_P3" pos="0.00714 -0.04133 0.01413" class="muscle_pt"/>
-        <site name="TFD_pulley_midph_side" pos="0.003803496 -0.0424125 -0.005774695" class="wrapside"/>
-        <site name="TE_pulley_midph_side" pos="0.009913135 -0.04053774 0.01577921" class="wrapside"/>
+        <site name="TFD_pulley_midph_side" pos="0.004633814 -0.04215772 -0.002845458" class="wrapside"/>
+        <site name="TE_pulley_midph_side" pos="0.009460235 -0.04067671 0.01418145" class="wrapside"/>
         <body name="cuff_proxph">
           <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.003" fullinertia="4.392968e-07 2.796976e-08 4.400049e-07 7.748472e-08 -1.375362e-08 7.551591e-08"/>
           <geom type="box" size="0.009 0.01065 0.0015" pos="0.00327209 -0.01906432 0.01301937" class="exo" rgba="0.5 0.5 0.55 0.6"/>
@@ -85,21 +85,21 @@
         <body name="exo_proxph_link" pos="0.0037585 -0.0206365 0.003663">
           <inertial pos="0 0 0" mass="0.004" fullinertia="4.744406e-07 3.020734e-08 4.752053e-07 8.36835e-08 -1.485391e-08 8.155718e-08"/>
           <geom type="capsule" fromto="-0.003997063 0.02055876 0.008521873 0.002768237 -0.01658694 0.01511527" size="0.0015" class="exo"/>
-          <site name="k3_socket" pos="-0.004248548 0.02222043 0.005763347" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-          <site name="k4_socket" pos="0.002304667 0.01377328 0.004477374" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-          <site name="k2_prox" pos="0.005544276 -0.02008853 0.009962955" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
+          <site name="k3_socket" pos="-0.004253775 0.02223733 0.005863899" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+          <site name="k4_socket" pos="0.003293673 0.008569612 0.003413522" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+          <site name="k2_prox" pos="0.005011734 -0.02025194 0.008084227" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
           <site name="TFD_proxph_out" pos="0.0001024021 -0.0003309845 -0.001969762" class="exo_pt"/>
-          <site name="TFP_proxph_out" pos="-0.0008911674 0.005124329 -0.002938086" class="exo_pt"/>
+          <site name="TFP_proxph_out" pos="-0.001430456 0.00808536 -0.003463672" class="exo_pt"/>
           <site name="TE_proxph_out" pos="-0.0001024021 0.0003309845 0.001969762" class="exo_pt"/>
         </body>
         <body name="midph" pos="0.007517 -0.041273 0.007326">
-          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0289166" damping="0.000688645" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0154207" damping="0.000502892" springref="0.0279884" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
           <geom name="pulley_FDPI_dip" type="cylinder" size="0.004976 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
-          <geom name="TFD_pulley_distph" type="cylinder" size="0.0106644 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
-          <geom name="TE_pulley_distph" type="cylinder" size="0.00387798 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TFD_pulley_distph" type="cylinder" size="0.00760915 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TE_pulley_distph" type="cylinder" size="0.00276696 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
           <site name="wrap_secondmd_side" pos="0.00435201 -0.02340112 0.006184428" class="wrapside"/>
           <site name="pulley_FDPI_dip_side" pos="0.001834632 -0.02505449 -0.006612471" class="wrapside"/>
           <site name="FDSI_P6" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
@@ -108,8 +108,8 @@
           <site name="EDCI_P5" pos="0.0026 -0.01959 0.00363" class="muscle_pt"/>
           <site name="EIP_P5" pos="0.00115 -0.00899 0.00597" class="muscle_pt"/>
           <site name="EIP_P6" pos="0.00294 -0.02043 0.00377" class="muscle_pt"/>
-          <site name="TFD_pulley_distph_side" pos="0.0007660831 -0.02517321 -0.01219814" class="wrapside"/>
-          <site name="TE_pulley_distph_side" pos="0.004625054 -0.02474444 0.007974002" class="wrapside"/>
+          <site name="TFD_pulley_distph_side" pos="0.00134003 -0.02510944 -0.009197921" class="wrapside"/>
+          <site name="TE_pulley_distph_side" pos="0.004416346 -0.02476763 0.006883015" class="wrapside"/>
           <body name="cuff_midph">
             <inertial pos="0.0016665 -0.012444 0.00061" mass="0.002" fullinertia="1.034853e-07 2.202784e-09 1.050872e-07 1.381146e-08 -6.770323e-10 5.055499e-09"/>
             <geom type="box" size="0.009 0.006285 0.0015" pos="0.00424826 -0.01165178 0.009718068" class="exo" rgba="0.5 0.5 0.55 0.6"/>
@@ -117,13 +117,13 @@
           <body name="exo_midph_link" pos="0.0016665 -0.012444 0.00061">
             <inertial pos="0 0 0" mass="0.003" fullinertia="1.257347e-07 2.676382e-09 1.276809e-07 1.678092e-08 -8.225942e-10 6.142432e-09"/>
             <geom type="capsule" fromto="0.00176132 0.0122003 0.01095593 0.00476102 -0.0101989 0.01205393" size="0.0015" class="exo"/>
-            <site name="k2_socket" pos="0.0009345685 0.01324215 0.008566187" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
-            <site name="k1_prox" pos="0.002900897 -0.01230684 0.007062609" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
+            <site name="k2_socket" pos="0.0009623144 0.01325066 0.008664071" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
+            <site name="k1_prox" pos="0.002532784 -0.01234775 0.005138357" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
             <site name="TFD_midph_out" pos="-0.0005435283 -0.0001667838 -0.001917488" class="exo_pt"/>
             <site name="TE_midph_out" pos="0.0005435283 0.0001667838 0.001917488" class="exo_pt"/>
           </body>
           <body name="distph" pos="0.003333 -0.024888 0.00122">
-            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0183501" damping="0.00044041" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.00978582" damping="0.000321615" springref="0.0279884" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
             <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
@@ -137,9 +137,9 @@
             <body name="exo_distph_link" pos="0.001087751 -0.009789755 0">
               <inertial pos="0 0 0" mass="0.002" fullinertia="5.175386e-08 6.906819e-10 5.239215e-08 5.744608e-09 0 0"/>
               <geom type="capsule" fromto="0.001275271 0.009061251 0.0117837 0.003233222 -0.008560307 0.0117837" size="0.0015" class="exo"/>
-              <site name="k1_socket" pos="0.0007102083 0.009989528 0.009398534" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
-              <site name="TFD_distph_out" pos="0.0002663892 -0.005820618 -0.00196395" class="exo_pt"/>
-              <site name="TE_distph_out" pos="0.0002683657 0.001007824 0.00196395" class="exo_pt"/>
+              <site name="k1_socket" pos="0.0007293873 0.009991659 0.00949879" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
+              <site name="TFD_distph_out" pos="-7.101069e-05 -0.002784019 -0.00196395" class="exo_pt"/>
+              <site name="TE_distph_out" pos="0.0001456748 0.002112042 0.00196395" class="exo_pt"/>
             </body>
           </body>
         </body>
@@ -192,10 +192,10 @@
       <geom geom="wrap_secondmd" sidesite="wrap_secondmd_side"/>
       <site site="EIP_P8"/>
     </spatial>
-    <spatial name="k1" stiffness="275" springlength="0.003" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
-    <spatial name="k2" stiffness="325" springlength="0.003" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
-    <spatial name="k3" stiffness="550" springlength="0.003" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
-    <spatial name="k4" stiffness="650" springlength="0.008" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
+    <spatial name="k1" stiffness="275" springlength="0.005061668" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
+    <spatial name="k2" stiffness="325" springlength="0.005061668" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
+    <spatial name="k3" stiffness="550" springlength="0.005061668" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
+    <spatial name="k4" stiffness="650" springlength="0.01303469" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
     <spatial name="TFD_path" class="exotendon_path">
       <site site="TFD_origin"/>
       <site site="TFD_proxph_in"/>
@@ -224,12 +224,12 @@
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="160.729" lengthrange="0.3416828 0.3825407" range="0.8029954 1.295006" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 161.614 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="FDPI" tendon="FDPI_path" force="178.824" lengthrange="0.3498459 0.3940547" range="0.7425896 1.337259" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 180.167 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.294641 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="EDCI" tendon="EDCI_path" force="48.1227" lengthrange="0.407494 0.4399042" range="1.135319 1.598958" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 48.1887 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.328131 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <muscle name="EIP" tendon="EIP_path" force="56.9533" lengthrange="0.2494293 0.2811581" range="1.024417 1.566073" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 57.267 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.189422 m ([MoBL] + 0.857429 ([HZ] - [MoBL])) -->
-    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 0.1283446 1" dynprm="0.01 0.01 0" gainprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 1 1" lengthrange="0.1022617 0.1571658" ctrlrange="0 1"/>
-    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 0.1283446 1" dynprm="0.01 0.01 0" gainprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 1 1" lengthrange="0.06436909 0.089937" ctrlrange="0 1"/>
-    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 0.1283446 1" dynprm="0.01 0.01 0" gainprm="1.0186 1.5186 131.2681 1 0.4 1.62 100 1 1" lengthrange="0.1188732 0.1773474" ctrlrange="0 1"/>
+    <muscle name="FDSI" tendon="FDSI_path" force="153.906" lengthrange="0.3533169 0.3941748" range="0.9430934 1.435104" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 154.754 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="FDPI" tendon="FDPI_path" force="171.233" lengthrange="0.359088 0.4032968" range="0.8108913 1.40556" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 172.519 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.298805 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="EDCI" tendon="EDCI_path" force="46.08" lengthrange="0.3884192 0.4208294" range="0.5422396 1.005879" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 46.1432 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.350514 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <muscle name="EIP" tendon="EIP_path" force="54.5357" lengthrange="0.2356488 0.2673776" range="0.5758851 1.117541" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 54.8361 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.201915 m ([MoBL] + 0.336874 ([HZ] - [MoBL])) -->
+    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.731145 1.231145 176.5807 1 0.4 1.62 100 1 1" lengthrange="0.1008496 0.1467682" ctrlrange="0 1"/>
+    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.731145 1.231145 176.5807 1 0.4 1.62 100 1 1" lengthrange="0.06300153 0.0817585" ctrlrange="0 1"/>
+    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.731145 1.231145 176.5807 1 0.4 1.62 100 1 1" lengthrange="0.1175427 0.1627464" ctrlrange="0 1"/>
   </actuator>
 </mujoco>

@@ -6,8 +6,8 @@
     <flag contact="disable"/>
   </option>
   <custom>
-    <numeric name="misalignment_mm" data="6.71588"/>
-    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 200.0, &quot;exotendon_fpmax&quot;: 0.31848808895881137, &quot;exotendon_range_centre&quot;: 1.003079279435738, &quot;k4_axial_mm&quot;: 11.72951537246492, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 6.715881552304246, &quot;muscle_f0_scale&quot;: 2.65, &quot;pip_dip_springref_deg&quot;: 0.0, &quot;pip_dip_stiffness_scale&quot;: 2.1309185699242277, &quot;pulley_scale&quot;: 0.5711234149183717, &quot;spring_post_mm&quot;: 7.731766001657205, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 1.0, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: -45.0}"/>
+    <numeric name="misalignment_mm" data="5.20604"/>
+    <text name="fingerexo_design" data="{&quot;damping_ratio&quot;: 0.5, &quot;exotendon_f0_N&quot;: 180.14925162891436, &quot;exotendon_fpmax&quot;: 0.0, &quot;exotendon_range_centre&quot;: 0.9668065964284418, &quot;k4_axial_mm&quot;: 16.931723757575597, &quot;k4_lateral_mm&quot;: 5.0, &quot;misalignment_mm&quot;: 5.206035471830549, &quot;muscle_f0_scale&quot;: 2.3768172453249865, &quot;pip_dip_springref_deg&quot;: 4.122099045171485, &quot;pip_dip_stiffness_scale&quot;: 0.5882145215249559, &quot;pulley_scale&quot;: 0.692340443409243, &quot;spring_post_mm&quot;: 7.575029263954822, &quot;spring_rest_flexion&quot;: 0.0, &quot;strap_damping&quot;: 0.0001, &quot;tendon_slack_blend&quot;: 0.38698910933574887, &quot;topology&quot;: &quot;rocking&quot;, &quot;wrist_flexion_deg&quot;: -42.61647289732908}"/>
   </custom>
   <size nuser_site="3"/>
   <default>
@@ -30,43 +30,43 @@
       <inertial pos="0 -0.02 0" mass="0.02" diaginertia="1e-6 1e-6 1e-6"/>
       <geom name="secondmc_bone" type="capsule" fromto="0 0.03 0 0.0031509 -0.0254187 0.003258" size="0.009" class="bone"/>
       <geom name="wrap_2ndmcp" type="cylinder" size="0.005 0.005" pos="0.0059 -0.0304 -0.0006" quat="0.5873232 -0.2290417 -0.6604273 0.4079549" class="wrap"/>
-      <geom name="TFD_pulley_proxph" type="cylinder" size="0.00285562 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
-      <geom name="TFP_pulley_proxph" type="cylinder" size="0.00628236 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
-      <geom name="TE_pulley_proxph" type="cylinder" size="0.00685348 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFD_pulley_proxph" type="cylinder" size="0.0034617 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TFP_pulley_proxph" type="cylinder" size="0.00761574 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
+      <geom name="TE_pulley_proxph" type="cylinder" size="0.00830809 0.004" pos="0.003501 -0.028243 0.00362" quat="0.7274936 0.02714526 0.6855772 -0" class="wrap"/>
       <site name="wrap_2ndmcp_side" pos="0.007541462 -0.03665387 -0.005311129" class="wrapside"/>
-      <site name="FDSI_forearm" pos="-0.005795 0.2838858 -0.018902" class="muscle_pt"/>
+      <site name="FDSI_forearm" pos="-0.005795 0.2834774 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P0" pos="-0.005795 0.02396 -0.018902" class="muscle_pt"/>
       <site name="FDSI_P1" pos="-0.00407 -0.00025 -0.00479" class="muscle_pt"/>
       <site name="FDSI_P2" pos="0.00304 -0.02206 -0.00579" class="muscle_pt"/>
-      <site name="FDPI_forearm" pos="-0.005725 0.285505 -0.017152" class="muscle_pt"/>
+      <site name="FDPI_forearm" pos="-0.005725 0.2851825 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P0" pos="-0.005725 0.02594 -0.017152" class="muscle_pt"/>
       <site name="FDPI_P1" pos="-0.00432 0.00663 -0.00248" class="muscle_pt"/>
       <site name="FDPI_P2" pos="0.0042 -0.02262 -0.00499" class="muscle_pt"/>
-      <site name="EDCI_forearm" pos="0.00474 0.2957985 0.01293" class="muscle_pt"/>
+      <site name="EDCI_forearm" pos="0.00474 0.2967265 0.01293" class="muscle_pt"/>
       <site name="EDCI_P0" pos="0.00474 -0.02656 0.01293" class="muscle_pt"/>
-      <site name="EIP_forearm" pos="-0.01081 0.1314877 0.00681" class="muscle_pt"/>
+      <site name="EIP_forearm" pos="-0.01081 0.1321678 0.00681" class="muscle_pt"/>
       <site name="EIP_P0" pos="-0.01081 0.01528 0.00681" class="muscle_pt"/>
       <site name="EIP_P1" pos="0.00441 -0.02602 0.01285" class="muscle_pt"/>
-      <site name="k3_base" pos="0.00315714 -0.02713157 0.01023434" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-      <site name="k4_base" pos="0.008144671 -0.02732905 0.01052681" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+      <site name="k3_base" pos="0.003234446 -0.02738144 0.008747326" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+      <site name="k4_base" pos="0.008221976 -0.02757892 0.009039796" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
       <site name="TFD_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
-      <site name="TFD_proxph_in" pos="0.002216807 -0.02096071 0.0002988744" class="exo_pt"/>
-      <site name="TFD_pulley_proxph_side" pos="0.003800814 -0.02921206 -0.002147087" class="wrapside"/>
+      <site name="TFD_proxph_in" pos="0.002109826 -0.02037333 0.0001946126" class="exo_pt"/>
+      <site name="TFD_pulley_proxph_side" pos="0.003831846 -0.02931236 -0.002744008" class="wrapside"/>
       <site name="TFP_origin" pos="-0.006987202 0.02957501 -0.008671269" class="exo_pt"/>
-      <site name="TFP_proxph_in" pos="0.001611952 -0.01763969 -0.000290611" class="exo_pt"/>
-      <site name="TFP_pulley_proxph_side" pos="0.003976266 -0.02977916 -0.005522019" class="wrapside"/>
+      <site name="TFP_proxph_in" pos="0.001376596 -0.01634744 -0.0005199871" class="exo_pt"/>
+      <site name="TFP_pulley_proxph_side" pos="0.004044537 -0.02999982 -0.006835246" class="wrapside"/>
       <site name="TE_origin" pos="-0.007192006 0.03023698 -0.004731744" class="exo_pt"/>
-      <site name="TE_proxph_in" pos="0.001306339 -0.01642422 0.003550666" class="exo_pt"/>
-      <site name="TE_pulley_proxph_side" pos="0.002996491 -0.02661233 0.01332451" class="wrapside"/>
+      <site name="TE_proxph_in" pos="0.001049587 -0.01501449 0.003300437" class="exo_pt"/>
+      <site name="TE_pulley_proxph_side" pos="0.002922014 -0.0263716 0.01475712" class="wrapside"/>
       <body name="proxph" pos="0.003501 -0.028243 0.00362">
-        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.465854" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+        <joint name="mcp" type="hinge" axis="0.9975061 -0.03949601 0.05849401" range="-0.872665 1.5708" stiffness="0.03925" damping="0.0016095" springref="0.375957" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
         <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.0155" fullinertia="2.762097e-06 7.813747e-07 2.794529e-06 3.73009e-07 -6.776741e-08 3.686686e-07"/>
         <geom name="proxph_bone" type="capsule" fromto="0 0 0 0.00714115 -0.03920935 0.0069597" size="0.0085" class="bone"/>
         <geom name="wrap_secondpm" type="cylinder" size="0.004 0.005" pos="0.0075 -0.0407 0.0061" quat="0.7317916 0.03412381 -0.6805795 0.01132051" class="wrap"/>
         <geom name="pulley_FDSI_pip" type="cylinder" size="0.008023 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <geom name="pulley_FDPI_pip" type="cylinder" size="0.006836 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
-        <geom name="TFD_pulley_midph" type="cylinder" size="0.00628236 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
-        <geom name="TE_pulley_midph" type="cylinder" size="0.00342674 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TFD_pulley_midph" type="cylinder" size="0.00761574 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
+        <geom name="TE_pulley_midph" type="cylinder" size="0.00415404 0.004" pos="0.007517 -0.041273 0.007326" quat="0.6017541 -0.03406541 0.7979546 0" class="wrap"/>
         <site name="wrap_secondpm_side" pos="0.007141593 -0.03954155 0.01299417" class="wrapside"/>
         <site name="pulley_FDSI_pip_side" pos="0.004521447 -0.0421922 -0.003241869" class="wrapside"/>
         <site name="pulley_FDPI_pip_side" pos="0.004843995 -0.04209322 -0.002103969" class="wrapside"/>
@@ -76,31 +76,31 @@
         <site name="EDCI_P2" pos="0.00771 -0.04191 0.01399" class="muscle_pt"/>
         <site name="EIP_P2" pos="0.00171 -0.01033 0.00947" class="muscle_pt"/>
         <site name="EIP_P3" pos="0.00714 -0.04133 0.01413" class="muscle_pt"/>
-        <site name="TFD_pulley_midph_side" pos="0.004994388 -0.04204707 -0.001573405" class="wrapside"/>
-        <site name="TE_pulley_midph_side" pos="0.009263558 -0.04073706 0.0134876" class="wrapside"/>
+        <site name="TFD_pulley_midph_side" pos="0.004632021 -0.04215827 -0.002851782" class="wrapside"/>
+        <site name="TE_pulley_midph_side" pos="0.009461212 -0.04067641 0.0141849" class="wrapside"/>
         <body name="cuff_proxph">
           <inertial pos="0.0037585 -0.0206365 0.003663" mass="0.003" fullinertia="4.392968e-07 2.796976e-08 4.400049e-07 7.748472e-08 -1.375362e-08 7.551591e-08"/>
           <geom type="box" size="0.009 0.01065 0.0015" pos="0.00327209 -0.01906432 0.01301937" class="exo" rgba="0.5 0.5 0.55 0.6"/>
           <site name="TFD_proxph_out" pos="0.003860902 -0.02096748 0.001693238" class="exo_pt"/>
-          <site name="TFP_proxph_out" pos="0.002093852 -0.01126528 -2.891342e-05" class="exo_pt"/>
+          <site name="TFP_proxph_out" pos="0.002329208 -0.01255753 0.0002004627" class="exo_pt"/>
           <site name="TE_proxph_out" pos="0.003656098 -0.02030552 0.005632762" class="exo_pt"/>
         </body>
         <body name="exo_proxph_link" pos="0.0037585 -0.0206365 0.003663">
           <joint name="exo_prox" type="hinge" axis="0.9975061 -0.03949601 0.05849401" damping="0.0001"/>
           <inertial pos="0 0 0" mass="0.004" fullinertia="4.744406e-07 3.020734e-08 4.752053e-07 8.36835e-08 -1.485391e-08 8.155718e-08"/>
           <geom type="capsule" fromto="-0.003997063 0.02055876 0.008521873 0.002768237 -0.01658694 0.01511527" size="0.0015" class="exo"/>
-          <site name="k3_socket" pos="-0.004498235 0.02302747 0.01056621" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-          <site name="k4_socket" pos="0.002955548 0.01018279 0.005261586" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
-          <site name="k2_prox" pos="0.005583636 -0.02007645 0.01010181" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
+          <site name="k3_socket" pos="-0.004412904 0.02275167 0.008924829" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+          <site name="k4_socket" pos="0.003951096 0.0048912 0.004669478" class="exo_pt" user="-0.05120105 0.1654922 0.9848811"/>
+          <site name="k2_prox" pos="0.005173314 -0.02020236 0.008654255" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
         </body>
         <body name="midph" pos="0.007517 -0.041273 0.007326">
-          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.0315913" damping="0.00071979" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+          <joint name="pip" type="hinge" axis="0.9603449 0.040998 -0.275784" range="0 2.0944" stiffness="0.00872041" damping="0.000378173" springref="0.0719442" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
           <inertial pos="0.0016665 -0.012444 0.00061" mass="0.00679" fullinertia="4.495879e-07 2.365946e-07 4.808175e-07 2.949177e-08 7.18921e-09 1.315972e-08"/>
           <geom name="midph_bone" type="capsule" fromto="0 0 0 0.00316635 -0.0236436 0.001159" size="0.0073" class="bone"/>
           <geom name="wrap_secondmd" type="cylinder" size="0.003 0.005" pos="0.0036 -0.0243 0.0003" quat="0.7498184 -0.02097378 -0.6562647 0.08154272" class="wrap"/>
           <geom name="pulley_FDPI_dip" type="cylinder" size="0.004976 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
-          <geom name="TFD_pulley_distph" type="cylinder" size="0.00628236 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
-          <geom name="TE_pulley_distph" type="cylinder" size="0.00228449 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TFD_pulley_distph" type="cylinder" size="0.00761574 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
+          <geom name="TE_pulley_distph" type="cylinder" size="0.00276936 0.004" pos="0.003333 -0.024888 0.00122" quat="0.6368222 -0.06038265 0.7686426 0" class="wrap"/>
           <site name="wrap_secondmd_side" pos="0.00435201 -0.02340112 0.006184428" class="wrapside"/>
           <site name="pulley_FDPI_dip_side" pos="0.001834632 -0.02505449 -0.006612471" class="wrapside"/>
           <site name="FDSI_P6" pos="0.00228 -0.02088 -0.00029" class="muscle_pt"/>
@@ -109,8 +109,8 @@
           <site name="EDCI_P5" pos="0.0026 -0.01959 0.00363" class="muscle_pt"/>
           <site name="EIP_P5" pos="0.00115 -0.00899 0.00597" class="muscle_pt"/>
           <site name="EIP_P6" pos="0.00294 -0.02043 0.00377" class="muscle_pt"/>
-          <site name="TFD_pulley_distph_side" pos="0.001589273 -0.02508175 -0.007895045" class="wrapside"/>
-          <site name="TE_pulley_distph_side" pos="0.004325713 -0.0247777 0.006409242" class="wrapside"/>
+          <site name="TFD_pulley_distph_side" pos="0.001338791 -0.02510958 -0.009204398" class="wrapside"/>
+          <site name="TE_pulley_distph_side" pos="0.004416797 -0.02476758 0.00688537" class="wrapside"/>
           <body name="cuff_midph">
             <inertial pos="0.0016665 -0.012444 0.00061" mass="0.002" fullinertia="1.034853e-07 2.202784e-09 1.050872e-07 1.381146e-08 -6.770323e-10 5.055499e-09"/>
             <geom type="box" size="0.009 0.006285 0.0015" pos="0.00424826 -0.01165178 0.009718068" class="exo" rgba="0.5 0.5 0.55 0.6"/>
@@ -121,11 +121,11 @@
             <joint name="exo_mid" type="hinge" axis="0.9603449 0.040998 -0.275784" damping="0.0001"/>
             <inertial pos="0 0 0" mass="0.003" fullinertia="1.257347e-07 2.676382e-09 1.276809e-07 1.678092e-08 -8.225942e-10 6.142432e-09"/>
             <geom type="capsule" fromto="0.00176132 0.0122003 0.01095593 0.00476102 -0.0101989 0.01205393" size="0.0015" class="exo"/>
-            <site name="k2_socket" pos="0.002259853 0.01364882 0.0132416" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
-            <site name="k1_prox" pos="0.002928104 -0.01230382 0.007204829" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
+            <site name="k2_socket" pos="0.001806935 0.01350984 0.01164377" class="exo_pt" user="0.2717642 0.0833919 0.958744"/>
+            <site name="k1_prox" pos="0.002644474 -0.01233534 0.005722198" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
           </body>
           <body name="distph" pos="0.003333 -0.024888 0.00122">
-            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.0200475" damping="0.000460328" springref="0" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
+            <joint name="dip" type="hinge" axis="0.9789773 0.07690602 -0.1889151" range="0 1.5708" stiffness="0.00553387" damping="0.000241853" springref="0.0719442" armature="1e-05" solreflimit="0.002 2" solimplimit="0.99 0.9999 0.001 0.5 2"/>
             <inertial pos="0.001087751 -0.009789755 0" mass="0.00391" fullinertia="1.699009e-07 1.048136e-07 1.892855e-07 7.322323e-09 3.689357e-09 4.099285e-10"/>
             <geom name="distph_bone" type="capsule" fromto="0 0 0 0.002066726 -0.01860053 0" size="0.0061" class="bone"/>
             <site name="FDPI_P8" pos="0.00046 -0.0046 -0.00301" class="muscle_pt"/>
@@ -135,14 +135,14 @@
             <body name="cuff_distph">
               <inertial pos="0.001087751 -0.009789755 0" mass="0.002" fullinertia="6.389365e-08 8.526937e-10 6.468167e-08 7.092108e-09 0 0"/>
               <geom type="box" size="0.009 0.004925 0.0015" pos="0.002872362 -0.009591465 0.009328764" class="exo" rgba="0.5 0.5 0.55 0.6"/>
-              <site name="TFD_distph_out" pos="0.0008702202 -0.0112551 -0.00196395" class="exo_pt"/>
-              <site name="TE_distph_out" pos="0.001180145 -0.007198194 0.00196395" class="exo_pt"/>
+              <site name="TFD_distph_out" pos="0.001017468 -0.01258033 -0.00196395" class="exo_pt"/>
+              <site name="TE_distph_out" pos="0.00123369 -0.007680097 0.00196395" class="exo_pt"/>
             </body>
             <body name="exo_distph_link" pos="0.001087751 -0.009789755 0">
               <joint name="exo_dist" type="hinge" axis="0.9789773 0.07690602 -0.1889151" damping="0.0001"/>
               <inertial pos="0 0 0" mass="0.002" fullinertia="5.175386e-08 6.906819e-10 5.239215e-08 5.744608e-09 0 0"/>
               <geom type="capsule" fromto="0.001275271 0.009061251 0.0117837 0.003233222 -0.008560307 0.0117837" size="0.0015" class="exo"/>
-              <site name="k1_socket" pos="0.001626296 0.01009132 0.01418723" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
+              <site name="k1_socket" pos="0.001313222 0.01005653 0.01255069" class="exo_pt" user="0.1878539 0.02087265 0.9819752"/>
             </body>
           </body>
         </body>
@@ -195,10 +195,10 @@
       <geom geom="wrap_secondmd" sidesite="wrap_secondmd_side"/>
       <site site="EIP_P8"/>
     </spatial>
-    <spatial name="k1" stiffness="275" springlength="0.007731766" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
-    <spatial name="k2" stiffness="325" springlength="0.007731766" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
-    <spatial name="k3" stiffness="550" springlength="0.007731766" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
-    <spatial name="k4" stiffness="650" springlength="0.01172952" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
+    <spatial name="k1" stiffness="275" springlength="0.007575029" class="spring"><site site="k1_prox"/><site site="k1_socket"/></spatial>
+    <spatial name="k2" stiffness="325" springlength="0.007575029" class="spring"><site site="k2_prox"/><site site="k2_socket"/></spatial>
+    <spatial name="k3" stiffness="550" springlength="0.007575029" class="spring"><site site="k3_base"/><site site="k3_socket"/></spatial>
+    <spatial name="k4" stiffness="650" springlength="0.01693172" class="spring"><site site="k4_base"/><site site="k4_socket"/></spatial>
     <spatial name="TFD_path" class="exotendon_path">
       <site site="TFD_origin"/>
       <site site="TFD_proxph_in"/>
@@ -227,12 +227,12 @@
     </spatial>
   </tendon>
   <actuator>
-    <muscle name="FDSI" tendon="FDSI_path" force="161.397" lengthrange="0.3533749 0.3942328" range="0.9437918 1.435803" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 162.286 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 1 ([HZ] - [MoBL])) -->
-    <muscle name="FDPI" tendon="FDPI_path" force="179.567" lengthrange="0.3591338 0.4033426" range="0.8828671 1.477536" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 180.915 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.2935 m ([MoBL] + 1 ([HZ] - [MoBL])) -->
-    <muscle name="EDCI" tendon="EDCI_path" force="48.3227" lengthrange="0.3882874 0.4206976" range="0.9482619 1.411901" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 48.389 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.322 m ([MoBL] + 1 ([HZ] - [MoBL])) -->
-    <muscle name="EIP" tendon="EIP_path" force="57.19" lengthrange="0.2355522 0.267281" range="0.8459285 1.387584" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 57.505 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.186 m ([MoBL] + 1 ([HZ] - [MoBL])) -->
-    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="0.7530793 1.253079 200 1 0.4 1.62 100 0.3184881 1" dynprm="0.01 0.01 0" gainprm="0.7530793 1.253079 200 1 0.4 1.62 100 1 1" lengthrange="0.1003586 0.1431596" ctrlrange="0 1"/>
-    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="0.7530793 1.253079 200 1 0.4 1.62 100 0.3184881 1" dynprm="0.01 0.01 0" gainprm="0.7530793 1.253079 200 1 0.4 1.62 100 1 1" lengthrange="0.06240874 0.07836007" ctrlrange="0 1"/>
-    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="muscle" biasprm="0.7530793 1.253079 200 1 0.4 1.62 100 0.3184881 1" dynprm="0.01 0.01 0" gainprm="0.7530793 1.253079 200 1 0.4 1.62 100 1 1" lengthrange="0.1171931 0.1568552" ctrlrange="0 1"/>
+    <muscle name="FDSI" tendon="FDSI_path" force="144.759" lengthrange="0.3529665 0.3938244" range="0.9388739 1.430885" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 145.556 N x cos(6.0 deg); l_opt 0.0835 m; l_slack 0.275 m ([MoBL] + 0.386989 ([HZ] - [MoBL])) -->
+    <muscle name="FDPI" tendon="FDPI_path" force="161.056" lengthrange="0.3588113 0.4030201" range="0.8125622 1.407231" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 162.265 N x cos(7.0 deg); l_opt 0.0749 m; l_slack 0.298404 m ([MoBL] + 0.386989 ([HZ] - [MoBL])) -->
+    <muscle name="EDCI" tendon="EDCI_path" force="43.3412" lengthrange="0.3892154 0.4216256" range="0.5844567 1.048096" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 43.4007 N x cos(3.0 deg); l_opt 0.07 m; l_slack 0.348359 m ([MoBL] + 0.386989 ([HZ] - [MoBL])) -->
+    <muscle name="EIP" tendon="EIP_path" force="51.2944" lengthrange="0.2362323 0.2679611" range="0.6063792 1.148035" lmin="0.4" lmax="1.62" vmax="10.0" fpmax="0.1686" fvmax="1.8" timeconst="0.015 0.05" ctrlrange="0 1" class="muscle"/>  <!-- F0 51.5769 N x cos(6.0 deg); l_opt 0.0589 m; l_slack 0.200712 m ([MoBL] + 0.386989 ([HZ] - [MoBL])) -->
+    <general name="TFD" tendon="TFD_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.7168066 1.216807 180.1493 1 0.4 1.62 100 1 1" lengthrange="0.1008523 0.1467874" ctrlrange="0 1"/>
+    <general name="TFP" tendon="TFP_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.7168066 1.216807 180.1493 1 0.4 1.62 100 1 1" lengthrange="0.06300448 0.08177567" ctrlrange="0 1"/>
+    <general name="TE" tendon="TE_path" dyntype="muscle" gaintype="muscle" biastype="none" dynprm="0.01 0.01 0" gainprm="0.7168066 1.216807 180.1493 1 0.4 1.62 100 1 1" lengthrange="0.1175446 0.1627764" ctrlrange="0 1"/>
   </actuator>
 </mujoco>

@@ -425,7 +425,8 @@ CONFIG_KINDS = {
     "calibrate_paper_rocking.yaml": "calibration",
     "calibrate_plausible.yaml": "calibration",
     "ensemble_plausible.yaml": "ensemble",          # fingerexo ensemble
-    "ensemble_no_pretension.yaml": "ensemble",
+    "calibrate_plausible_pretension.yaml": "calibration",
+    "ensemble_plausible_pretension.yaml": "ensemble",
     "calibrate_plausible_rocking.yaml": "calibration",
     "ensemble_plausible_rocking.yaml": "ensemble",
     "sensitivity.yaml": "sensitivity",           # fingerexo sensitivity

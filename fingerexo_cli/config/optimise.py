@@ -127,7 +127,9 @@ class OptimizeSpec(TrialBasedSpec):
                                             "must exceed every feasible objective")
     n_trials: int = Field(description="number of evaluations", ge=1, le=MAX_EVALUATIONS)
     seed: int = Field(0, description="seed of the sampler", ge=0)
-    sampler: Literal["tpe", "random"] = Field("tpe", description="tpe (Optuna TPE) or random")
+    sampler: Literal["tpe", "random", "cmaes"] = Field(
+        "tpe", description="tpe (Optuna TPE), random, or cmaes (CMA-ES, Hansen 2016, started at the priors' "
+                           "centres where the objective has priors, else at the box's centre)")
     n_startup_trials: int = Field(10, description="random evaluations before TPE models the results", ge=1)
     initial_design: Literal["random", "corners"] = Field(
         "random", description="corners: evaluate the box's 2^d corners and its centre first (d <= 8), then the "

@@ -5,6 +5,10 @@ over ``design.*`` trial fields (:class:`fingerexo_cli.model.anatomy.Design`) aga
 numbers; :func:`record` then writes the best feasible evaluation into ``calibration_paper.json`` (beside
 :mod:`anatomy`) under the topology of the calibrated model, with the metrics it gave, the run's size and
 wall time. ``fingerexo build-models`` regenerates every model file from the priors plus that table.
+
+``fingerexo ensemble ENSEMBLE.yaml --apply`` records instead the ensemble's central member (the medoid of
+the plausible fits, :mod:`fingerexo_cli.workflows.ensemble`) with :func:`record_member`: the default model
+is then the most central of the fits that meet every constraint, not the single best one.
 """
 
 from __future__ import annotations
@@ -59,14 +63,45 @@ def record(run_dir: Path | str, topology: str, config: str, table_path: Path = a
         "wall_s": float(manifest.get("wall_s", float("nan"))),
         "seed": manifest.get("spec", {}).get("seed"),
     }
+    _write_entry(table_path, topology, entry)
+    return entry
+
+
+def record_member(table: pd.DataFrame, topology: str, config: str, calibration: str,
+                  targets: dict, table_path: Path = anatomy.CALIBRATION_FILE) -> dict:
+    """Write the ensemble table's central member as ``topology``'s [CAL] values; returns that entry."""
+    central = table[table["central"].astype(bool)]
+    if central.empty:
+        raise SpecError(f"{config}: the ensemble has no central member to record")
+    row = central.iloc[0]
+    values = {c[len(DESIGN_PREFIX):]: float(row[c]) for c in table.columns if c.startswith(DESIGN_PREFIX)}
+    entry = {
+        "values": values,
+        "objective": float(row["objective"]),
+        "metrics": {m: float(row[m]) for m in RECORDED_METRICS if m in row and pd.notna(row[m])},
+        "targets": targets,
+        "bounds": {name: list(anatomy.DESIGN_BOUNDS[name][:2]) for name in values},
+        "at_bound": sorted(name for name, v in values.items() if _at_bound(v, *anatomy.DESIGN_BOUNDS[name][:2])),
+        "config": calibration,
+        "ensemble": config,
+        "member": int(row["member"]),
+        "ensemble_size": int(len(table)),
+        "best_eval": int(row["eval"]),
+        "selection": "the ensemble's central member (medoid in prior-SD units), not the single best fit",
+    }
+    _write_entry(table_path, topology, entry)
+    return entry
+
+
+def _write_entry(table_path: Path, topology: str, entry: dict) -> None:
     table = _read_table(table_path)
     table.setdefault("topologies", {})[topology] = entry
-    table["source"] = ("[CAL] fingerexo calibrate CONFIG: the optimiser's best feasible evaluation against the "
-                       "paper's healthy-trial numbers (Agarwal et al. 2016 §4.3.1-4.3.2)")
+    table["source"] = ("[CAL] fingerexo calibrate CONFIG --apply (the best feasible evaluation) or fingerexo "
+                       "ensemble CONFIG --apply (the central member of the plausible fits) against the paper's "
+                       "healthy-trial numbers (Agarwal et al. 2016 §4.3.1-4.3.2)")
     tmp = table_path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
     tmp.replace(table_path)
-    return entry
 
 
 def model_topology(model_path: Path | str) -> str:

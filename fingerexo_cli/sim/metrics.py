@@ -5,10 +5,11 @@
 * Eq. 6 ``joint_reaction_N``: mean over finger joints of the RMS resultant joint reaction force;
 * Eq. 9 ``rms_deg_<joint>``: RMS tracking error per tracked joint; ``worst_joint_rms_deg`` the largest of
   them over the finger joints (Eq. 4's mean can hide one joint on a many-joint model);
-* inputs to Eqs. 7-8: ``mean_force_N_<act>`` (tension >= 0), ``mean_active_force_N_<act>``,
+* inputs to Eqs. 7-8: ``mean_force_N_<act>`` (tension >= 0), ``peak_force_N_<act>``, ``mean_active_force_N_<act>``,
   ``mean_excitation_<act>``, ``mean_activation_<act>``;
 * group averages (Eq. 7/8 over the four muscles, and over the three exotendons): ``mean_muscle_force_N``,
-  ``mean_exotendon_force_N``, ``mean_{muscle,exotendon}_{active_force_N,excitation,activation}``;
+  ``mean_exotendon_force_N``, ``mean_{muscle,exotendon}_{active_force_N,excitation,activation}``, and
+  ``peak_{muscle,exotendon}_force_N`` (the largest peak tension in the group);
 * ``reserve_ratio``: peak reserve torque / peak net actuator torque over the reserved joints;
 * device sizing per exotendon: peak tension, excursion, peak speed, peak power, positive work;
 * ``peak_spring_force_N_<k>``: peak |spring force| of k1-k4;
@@ -78,6 +79,7 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
             out[f"mean_torque_Nm_{name}"] = float(np.mean(np.abs(output[:, i]))) if traj.n else float("nan")
         else:
             out[f"mean_force_N_{name}"] = float(np.mean(np.maximum(output[:, i], 0.0))) if traj.n else float("nan")
+            out[f"peak_force_N_{name}"] = float(np.maximum(output[:, i], 0.0).max()) if traj.n else float("nan")
             out[f"mean_active_force_N_{name}"] = (float(np.mean(np.maximum(active_output[:, i], 0.0))) if traj.n
                                                   else float("nan"))
         out[f"mean_excitation_{name}"] = float(np.mean(traj.ctrl[:, i])) if traj.n else float("nan")
@@ -97,6 +99,7 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
         if pulling:                       # forces and torques are averaged apart: N and N m do not mix
             out[f"mean_{group}_force_N"] = float(np.mean([out[f"mean_force_N_{n}"] for n in pulling]))
             out[f"mean_{group}_active_force_N"] = float(np.mean([out[f"mean_active_force_N_{n}"] for n in pulling]))
+            out[f"peak_{group}_force_N"] = float(max(out[f"peak_force_N_{n}"] for n in pulling))
         if turning:
             out[f"mean_{group}_torque_Nm"] = float(np.mean([out[f"mean_torque_Nm_{n}"] for n in turning]))
         out[f"mean_{group}_excitation"] = float(np.mean([out[f"mean_excitation_{n}"] for n in names_in]))

@@ -116,6 +116,17 @@ def select_members(rows: pd.DataFrame, scales: dict[str, float], members: int, m
     return table
 
 
+def fixed_design_values(overrides: list[str]) -> dict[str, float]:
+    """The design.* values a calibration fixes in its base trial (``overrides: [design.X=V]``): every member
+    carries them, so its table row alone regenerates its model."""
+    fixed = {}
+    for item in overrides:
+        key, _, value = item.partition("=")
+        if key.strip().startswith(DESIGN_PREFIX):
+            fixed[key.strip()] = float(value)
+    return fixed
+
+
 def member_design(row: dict[str, Any], topology: str) -> anatomy.Design:
     values = {k[len(DESIGN_PREFIX):]: float(v) for k, v in row.items() if k.startswith(DESIGN_PREFIX)}
     return anatomy.Design(topology=topology).with_values(**values)
@@ -163,9 +174,11 @@ def generate_ensemble(config: Path | str, out_dir: Path | str, from_run: Path | 
     scales.update({name: (v.high - v.low) / 4.0 for name, v in calibration.spec.variables.items() if name not in scales})
     table = select_members(rows, scales, plan.spec.members, plan.spec.margin)
     table.insert(2, "topology", topology)
-    for name, value in plan.spec.set.items():
+    fixed = fixed_design_values(calibration.spec.overrides)
+    for name, value in {**fixed, **plan.spec.set}.items():
         table[name] = float(value)
-    keep = (["member", "central", "topology", "eval"] + list(calibration.spec.variables) + list(plan.spec.set)
+    keep = (["member", "central", "topology", "eval"] + list(calibration.spec.variables) + list(fixed)
+            + list(plan.spec.set)
             + ["objective", "prior_term", "score"]
             + [m for m in calibration.spec.objective.targets]
             + [c.metric for c in calibration.spec.constraints])

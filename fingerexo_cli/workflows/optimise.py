@@ -135,10 +135,25 @@ def _sampler(spec: OptimizeSpec, n_done: int):
     seed = int(np.random.SeedSequence([spec.seed, n_done]).generate_state(1)[0])
     if spec.sampler == "random":
         return optuna.samplers.RandomSampler(seed=seed)
+    if spec.sampler == "cmaes":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return optuna.samplers.CmaEsSampler(x0=cmaes_start(spec), seed=seed, n_startup_trials=0,
+                                                warn_independent_sampling=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # multivariate / constant_liar are "experimental"
         return optuna.samplers.TPESampler(seed=seed, n_startup_trials=max(0, spec.n_startup_trials - n_done),
                                           multivariate=True, constant_liar=True)
+
+
+def cmaes_start(spec: OptimizeSpec) -> dict[str, float]:
+    """CMA-ES's mean at the start: each variable's prior centre (the regularised objective's own
+    minimum when the targets say nothing), else the middle of its bounds."""
+    start = {}
+    for name, v in spec.variables.items():
+        prior = spec.objective.priors.get(name)
+        start[name] = float(min(max(prior.mean, v.low), v.high)) if prior is not None else 0.5 * (v.low + v.high)
+    return start
 
 
 class CompassSearch:

@@ -25,13 +25,15 @@ from fingerexo_cli.batch.plan import read_trial_dict, trial_from_dict
 from fingerexo_cli.sim.trial import run_trial
 from tests.conftest import CONFIGS
 
-# The virtual patient: the default (strapped) model with its design priors, not the values calibrated to
-# the paper's healthy averages. On the calibrated finger (F0 x 2.6, stretched extensors, cable pretension)
-# an error-driven device cannot hold the finger: balancing the cables' pretension takes ~70 N of
-# co-contraction, the device is transparent at zero error and the patient's extensors saturate; with
-# K = 0.2-2 N m/rad PIP or MCP leaves the guard at 0.27-0.35 s (see the README, "Device controllers in the loop").
+# Two virtual patients. The default (strapped) model as shipped, the plausible calibration ensemble's central
+# member (models/ensemble_plausible.csv): a finger that rests flexed, cables without passive pretension; its
+# flexors work passively in the healthy motion (the calibrated wrist, 45 deg extended, stretches them:
+# FDSI's mean excitation 0.0004 for 7.1 N), so a weak or excitation-capped FDSI leaves nothing for an
+# error-driven device to answer. The controllers' own behaviour (answering a deficit, adapting to
+# recovery) is therefore tested on the strapped model's prior design values (anatomy.Design()), whose
+# FDSI flexes actively; `python docs/device_table.py` measures the same trials on the default patient.
+DURATION = ["trajectory.duration_s=2.0", "cmc.reserve_joints=[]"]
 PRIOR = [f"design.{name}={value}" for name, value in A.Design().as_dict().items() if name in A.DESIGN_BOUNDS]
-DURATION = ["trajectory.duration_s=2.0", "cmc.reserve_joints=[]"] + PRIOR
 DEVICE = ["device.rate_hz=1000", "device.angle_sensor=finger"]
 IMPEDANCE = DEVICE + ["device.controller=impedance", "device.gains.stiffness_Nm_per_rad=0.2"]
 # Assist-as-needed starts from the impedance that tracks the healthy finger and may adapt up to 0.4 N m/rad
@@ -55,6 +57,11 @@ def impedance_healthy():
     return _run(IMPEDANCE)
 
 
+@pytest.fixture(scope="module")
+def impedance_prior():
+    return _run(IMPEDANCE + PRIOR)
+
+
 def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_healthy):
     m = impedance_healthy
     assert m["status"] == "ok", m["reason"]
@@ -71,18 +78,18 @@ def test_impedance_control_with_a_healthy_finger_tracks_the_reference(impedance_
     assert transparent["status"] != "ok" or transparent["limit_torque_share"] < 0.02
 
 
-def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_about_unchanged(impedance_healthy):
+def test_weak_fdsi_a_patient_makes_up_for_leaves_the_impedance_devices_effort_about_unchanged(impedance_prior):
     """Halving FDSI's F0 while the patient still excites FDSI freely: the patient makes up for it (mean
     excitation 0.236 -> 0.245) and the error-driven device, which only answers tracking errors, works
     about as before (measured: mean tension 2.54 -> 2.42 N, positive work 0.0253 -> 0.0243 J, mean
     |torque| 0.0049 -> 0.0052 N m). An earlier QP step (approximate OSQP solves in a few intervals)
     measured +12 % tension here: these marginal trials (the device's 10 ms lag against the finger's
     damping) move by ~5 % with the QP's accuracy, so only changes well beyond that are claimed."""
-    weak = _run(IMPEDANCE + ["muscles.FDSI.f0_scale=0.5"])
+    weak = _run(IMPEDANCE + PRIOR + ["muscles.FDSI.f0_scale=0.5"])
     assert weak["status"] == "ok", weak["reason"]
-    assert weak["patient_mean_excitation"] > impedance_healthy["patient_mean_excitation"]
+    assert weak["patient_mean_excitation"] > impedance_prior["patient_mean_excitation"]
     for metric in ("device_mean_tension_N", "device_work_J", "device_mean_torque_Nm"):
-        assert weak[metric] == pytest.approx(impedance_healthy[metric], rel=0.15), metric
+        assert weak[metric] == pytest.approx(impedance_prior[metric], rel=0.15), metric
 
 
 def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_deficit_the_impedance_device_works_against():
@@ -94,7 +101,7 @@ def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_deficit_the_impedance_
     MuJoCo's soft default stops and no armature the deficit was x 8-17 and the trial marginally infeasible;
     which of the two changes shrank it is not separated here.) Only the directions are asserted,
     with margins inside the measured ones."""
-    capped = IMPEDANCE + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
+    capped = IMPEDANCE + PRIOR + ["excitation_bounds.FDSI=[0,0.15]", "cmc.error_limit_deg=30"]
     strong = _run(capped)
     weak = _run(capped + ["muscles.FDSI.f0_scale=0.5"])
     assert strong["status"] == "ok", strong["reason"]
@@ -104,8 +111,8 @@ def test_weak_fdsi_the_patient_cannot_compensate_leaves_a_deficit_the_impedance_
 
 
 def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the_patient_works_more():
-    low = _run(AAN, lambda d: recovery(d, level=0.15))
-    high = _run(AAN, lambda d: recovery(d, level=0.85))
+    low = _run(AAN + PRIOR, lambda d: recovery(d, level=0.15))
+    high = _run(AAN + PRIOR, lambda d: recovery(d, level=0.85))
     for m in (low, high):
         assert m["status"] == "ok", m["reason"]
     # assistance: adapted stiffness, commanded torque and tension all lower at 85 %
@@ -120,41 +127,30 @@ def test_assist_as_needed_assists_less_at_85_than_at_15_percent_recovery_and_the
     assert high["rms_deg_mcp"] < low["rms_deg_mcp"]
 
 
-def _central_member(fpmax: float | None = None) -> list[str]:
-    """Design overrides giving the calibration ensemble's central member (models/ensemble_plausible.csv),
-    optionally with the cables' pretension (exotendon_fpmax) replaced."""
+def _pretension_member() -> list[str]:
+    """Design overrides giving the central member of the variant that fits the cables' pretension
+    (models/ensemble_plausible_pretension.csv)."""
     import pandas as pd
 
     from tests.conftest import MODELS
 
-    table = pd.read_csv(MODELS / "ensemble_plausible.csv")
+    table = pd.read_csv(MODELS / "ensemble_plausible_pretension.csv")
     row = table[table["central"]].iloc[0]
-    values = {c: float(row[c]) for c in table.columns if c.startswith("design.")}
-    if fpmax is not None:
-        values["design.exotendon_fpmax"] = fpmax
-    return [f"{name}={value!r}" for name, value in values.items()]
+    return [f"{c}={float(row[c])!r}" for c in table.columns if c.startswith("design.")]
 
 
-def test_an_impedance_device_holds_a_plausible_patient_whose_cables_carry_no_pretension():
-    """The ensemble's central member (a plausible finger) with the device at 1 kHz, no reserves, finger
-    sensing, 2 s of the healthy motion: with its calibrated cable pretension (exotendon_fpmax 0.52 of
-    180 N) the device does not hold it (measured: K 0.2 and 1.0 leave the 10 deg guard at 0.33 / 0.86 s,
-    K 0.5 ends with RMS 2.5 / 4.6 / 5.8 deg, the cables at 54-83 N); without pretension the same device
-    tracks it at K 0.2, 0.5 and 1 (measured RMS <= 1.2 deg, the cables at 3.5-4.3 N), and its healthy CMC
-    still carries 14.7 N in the exotendons (16.7 with the pretension)."""
-    base = ["cmc.reserve_joints=[]"] + DEVICE + ["device.controller=impedance"]
-
-    def run(K, fpmax=None):
-        path = CONFIGS / "healthy.yaml"
-        data = read_trial_dict(path, ["trajectory.duration_s=2.0"] + base + _central_member(fpmax)
-                               + [f"device.gains.stiffness_Nm_per_rad={K}"])
-        return run_trial(trial_from_dict(data, path, path.parent), want_series=False).metrics
-
-    preloaded = run(0.5)
-    assert preloaded["status"] != "ok" or max(preloaded[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) > 2.5
+def test_an_impedance_device_holds_the_default_patient_and_not_one_whose_cables_carry_a_pretension():
+    """The default patient with the device at 1 kHz, no reserves, finger sensing, 2 s of the healthy motion:
+    impedance at K = 0.2, 0.5 and 1 N m/rad runs to the end within 2.5 deg per joint, the cables doing
+    work beyond their 0.5 N floor. The central member of the calibration that fits a cable pretension
+    (exotendon_fpmax 0.52 of 180 N) is not held at K = 0.5: the pretension is the device's own load."""
+    base = DEVICE + ["device.controller=impedance"]
     for K in (0.2, 0.5, 1.0):
-        m = run(K, fpmax=0.0)
+        m = _run(base + [f"device.gains.stiffness_Nm_per_rad={K}"])
         assert m["status"] == "ok", (K, m["reason"])
         for joint in ("mcp", "pip", "dip"):
             assert m[f"rms_deg_{joint}"] <= 2.5, (K, joint)
-        assert m["device_mean_tension_N"] < 0.2 * preloaded["device_mean_tension_N"]
+        assert m["device_mean_tension_N"] > 1.5 + 0.5, K
+        assert m["limit_torque_share"] < 0.02, K
+    preloaded = _run(base + ["device.gains.stiffness_Nm_per_rad=0.5"] + _pretension_member())
+    assert preloaded["status"] != "ok" or max(preloaded[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) > 2.5

@@ -1,9 +1,11 @@
 """Each effect of the library acts as its docstring says (physics, not just that it runs), and the
 augmented model carries it: as MJCF attributes, or listed and applied by fingerexo's passive callback."""
 
+import mujoco
 import numpy as np
 import pytest
 
+from fingerexo_cli.model import anatomy as A
 from fingerexo_cli.model.augment import PassiveEffects, listed_effects, write_augmented
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance, make_plan, parse_effects
 from fingerexo_cli.workflows.diagnose.matrix import CASES
@@ -12,6 +14,7 @@ from fingerexo_cli.workflows.diagnose.screen import context_from_trials, screen
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.model.build import load_model
+from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.workflows.diagnose.matrix import rig_model
 from tests.conftest import MODELS
 
@@ -125,9 +128,13 @@ def test_a_stiffer_strap_holds_the_exoskeleton_link(rocking):
     assert np.sqrt(np.mean(strapped.angle_rad["exo_dist"] ** 2)) < 0.8 * np.sqrt(np.mean(nominal.angle_rad["exo_dist"] ** 2))
 
 
-def test_screening_regressors_match_each_effects_own_force(model, rocking):
+def test_screening_regressors_match_each_effects_own_force(rocking):
     """Linear least squares on the inverse-dynamics residual recovers an effect's parameters from
-    noise-free data (the regressors are the effect's force, with the right sign and scale)."""
+    noise-free data (the regressors are the effect's force, with the right sign and scale). On the
+    strapped and rocking models at their prior design values, the rig the synthetic inputs are sized for
+    (synth.BASE_TENSION_N): on the calibrated default the same 1-2 N multisines slam the finger between its
+    stops (PIP over its whole 0-120 deg range at up to 30 rad/s) and the stops' forces hide the effect."""
+    model = mujoco.MjModel.from_xml_string(exo_model_text(A.Design()))
     for model, inst in ((model, EffectInstance("joint_damping", "pip", {"c_Nms": 1e-3, "exponent": 1.0})),
                         (model, EffectInstance("joint_offset", "mcp", {"delta_rad": 0.1})),
                         (rocking, EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.02}))):
@@ -200,8 +207,9 @@ def test_command_line_effects_are_checked(model):
 
 def test_fingerexo_run_accepts_an_augmented_model_and_feels_its_listed_effect(model, tmp_path):
     """A CMC trial on an augmented model: the listed PIP extension-end moment pushes PIP into flexion near
-    0 deg, where the motion starts and ends flexing PIP: it takes over part of the PIP flexor FDSI's work,
-    so FDSI pulls less on average (measured on the calibrated model: -9 %)."""
+    0 deg, where the motion starts and ends: the finger's extensors must hold PIP against it, so EDCI and
+    EIP pull more on average (measured on the default patient: +13 % and +14 %; on the earlier default,
+    whose FDSI flexed PIP actively, the moment took over FDSI's work instead: FDSI -9 %)."""
     from fingerexo_cli.config.trial import TrialSpec
     from fingerexo_cli.sim.trial import run_trial
 
@@ -213,7 +221,8 @@ def test_fingerexo_run_accepts_an_augmented_model_and_feels_its_listed_effect(mo
     nominal = run_trial(TrialSpec(model=MODELS / "finger_exo.xml", **base), want_series=False).metrics
     augmented = run_trial(TrialSpec(model=xml, **base), want_series=False).metrics
     assert nominal["status"] == "ok" and augmented["status"] == "ok", augmented.get("reason")
-    assert augmented["mean_force_N_FDSI"] < nominal["mean_force_N_FDSI"] * 0.95
+    for extensor in ("EDCI", "EIP"):
+        assert augmented[f"mean_force_N_{extensor}"] > nominal[f"mean_force_N_{extensor}"] * 1.05, extensor
 
 
 # --- the second functional forms ----------------------------------------------------------------------

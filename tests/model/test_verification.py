@@ -68,18 +68,23 @@ def test_length_ranges_within_10_percent_of_full_arm_model(model):
 
 
 def test_relaxed_rest_posture_in_young_adult_range():
-    """Palm down, muscles relaxed: MCP within the 16-44 deg passive equilibrium of young adults [YA]."""
-    model = mujoco.MjModel.from_xml_path(str(MODELS / "finger.xml"))
-    posture = relaxed_posture_deg(model, gravity=True)
+    """Palm down, muscles relaxed, the wrist neutral (where the MCP spring reference is fitted: [YA] gives
+    no wrist posture): MCP within the 16-44 deg passive equilibrium of young adults [YA]. The calibrated
+    wrist (extended) flexes the relaxed finger further by tenodesis: the extended wrist stretches the
+    flexors more than the extensors."""
+    from fingerexo_cli.model.generate import finger_model_text
+
+    assert A.design_for().wrist_flexion_deg < 0.0                    # the calibrated wrist is extended
+    neutral = A.design_for().with_values(wrist_flexion_deg=0.0)
+    posture = relaxed_posture_deg(mujoco.MjModel.from_xml_string(finger_model_text(neutral)), gravity=True)
     assert 16.0 <= posture["mcp"] <= 44.0
     assert posture["dip"] >= 0
+    shipped = relaxed_posture_deg(mujoco.MjModel.from_xml_path(str(MODELS / "finger.xml")), gravity=True)
+    assert shipped["mcp"] > posture["mcp"] and shipped["pip"] > posture["pip"]
 
 
-@pytest.mark.xfail(strict=True, reason="the calibrated finger (PIP stiffness x 1.95 about a 0 deg rest angle "
-                   "[ASSUMED], extensor slack lengths 86 % of the way to Holzbaur's, wrist flexed 10 deg) rests "
-                   "palm down with PIP at 1.1 deg, just inside its extension stop, where a relaxed finger rests "
-                   "flexed at every joint (Lee & Jung 2014: PIP the most flexed); the prior design: 24 deg")
 def test_relaxed_finger_rests_flexed_at_every_joint():
+    """Lee & Jung 2014: a relaxed finger rests flexed at every joint (a constraint of the calibration)."""
     model = mujoco.MjModel.from_xml_path(str(MODELS / "finger.xml"))
     posture = relaxed_posture_deg(model, gravity=True)
     assert all(posture[j] >= 5.0 for j in ("mcp", "pip", "dip")), posture

@@ -68,7 +68,7 @@ def test_joint_reaction_eq6_is_the_mean_over_joints_of_the_rms_resultant(strappe
 
 def test_forces_excitations_and_their_group_averages_eq7_eq8(strapped):
     """MuJoCo's muscle force is negative when it pulls. FDSI -2, -4, +1, -2 N -> tensions 2, 4, 0 (a push
-    counts 0), 2 -> mean 2. TE -10 N always -> 10. Group means (Eq. 7): muscles (2 + 0 + 0 + 0) / 4 = 0.5,
+    counts 0), 2 -> mean 2, peak 4. TE -10 N always -> 10. Group means (Eq. 7): muscles (2 + 0 + 0 + 0) / 4 = 0.5,
     exotendons (0 + 0 + 10) / 3. Excitation of FDSI 0.1, 0.3, 0.1, 0.3 -> 0.2; muscles' mean 0.05."""
     traj, replayed = _trajectory(strapped, JOINTS)
     names = strapped.actuator_names
@@ -84,6 +84,10 @@ def test_forces_excitations_and_their_group_averages_eq7_eq8(strapped):
     assert out["mean_excitation_FDSI"] == pytest.approx(0.2)
     assert out["mean_muscle_excitation"] == pytest.approx(0.05)
     assert out["peak_tension_N_TE"] == pytest.approx(10.0)
+    # peaks: FDSI's largest tension 4 N (its push counts 0); the muscles' group peak is FDSI's, the others 0
+    assert out["peak_force_N_FDSI"] == pytest.approx(4.0)
+    assert out["peak_muscle_force_N"] == pytest.approx(4.0)
+    assert out["peak_exotendon_force_N"] == pytest.approx(10.0)
 
 
 def test_reserve_ratio_is_peak_reserve_over_peak_net_torque(strapped):

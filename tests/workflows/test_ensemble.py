@@ -168,14 +168,15 @@ def test_reproduce_ensemble_scores_every_finding_on_every_member(tmp_path):
     assert "holds in" in result.output
 
 
-def test_the_no_pretension_what_if_is_the_same_fits_with_the_pretension_at_its_prior(tmp_path):
-    generate_ensemble(CONFIGS / "ensemble_no_pretension.yaml", tmp_path / "out", from_run=SHIPPED_RUN)
-    what_if = pd.read_csv(tmp_path / "out" / "ensemble.csv")
-    pd.testing.assert_frame_equal(what_if, pd.read_csv(MODELS / "ensemble_no_pretension.csv"))
-    plausible = pd.read_csv(SHIPPED_TABLE)
-    assert (what_if["design.exotendon_fpmax"] == 0.0).all()
-    others = [c for c in plausible.columns if c.startswith("design.") and c != "design.exotendon_fpmax"]
-    pd.testing.assert_frame_equal(what_if[others], plausible[others])
+def test_the_pretension_fitted_variant_regenerates_and_fits_a_pretension(tmp_path):
+    """The variant that fits the cables' pretension (kept to show what it buys and costs): its table
+    regenerates from its kept run, and its members carry a pretension where the default's carry none."""
+    table = generate_ensemble(CONFIGS / "ensemble_plausible_pretension.yaml", tmp_path / "out",
+                              from_run=REPO / "data" / "calibrate_plausible_pretension")
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "out" / "ensemble.csv"),
+                                  pd.read_csv(MODELS / "ensemble_plausible_pretension.csv"))
+    assert (table["design.exotendon_fpmax"] > 0.1).all()
+    assert (pd.read_csv(SHIPPED_TABLE)["design.exotendon_fpmax"] == 0.0).all()
 
 
 @pytest.mark.parametrize("edit, field", [({"set": {"design.nope": 1.0}}, "set.design.nope"),
@@ -186,3 +187,41 @@ def test_a_bad_set_in_an_ensemble_is_one_line(tmp_path, edit, field):
     result = runner.invoke(app, ["validate", str(config)])
     assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
     assert str(config) in result.output and field in result.output
+
+
+@pytest.mark.parametrize("config, table_name, _, calibration", SHIPPED, ids=["strapped", "rocking"])
+def test_the_default_model_is_the_shipped_ensembles_central_member(config, table_name, _, calibration):
+    """The [CAL] values the model files are built from are the central member's (``fingerexo ensemble
+    CONFIG --apply``), every design value the table holds, the cable pretension among them."""
+    import json
+
+    from fingerexo_cli.model import anatomy
+
+    table = pd.read_csv(MODELS / table_name)
+    central = table[table["central"]].iloc[0]
+    entry = json.loads(anatomy.CALIBRATION_FILE.read_text())["topologies"][central["topology"]]
+    assert entry["ensemble"] == f"configs/{config}" and entry["config"] == f"configs/{calibration}"
+    assert entry["member"] == int(central["member"]) and entry["ensemble_size"] == len(table)
+    expected = {c[len("design."):]: float(central[c]) for c in table.columns if c.startswith("design.")}
+    assert entry["values"] == pytest.approx(expected, rel=1e-12)
+    assert "exotendon_fpmax" in entry["values"]
+
+
+def test_record_member_writes_the_central_member_and_a_what_if_is_refused(tmp_path):
+    from fingerexo_cli.model.calibration import record_member
+
+    table = pd.read_csv(SHIPPED_TABLE)
+    target = tmp_path / "calibration.json"
+    entry = record_member(table, "strapped", "configs/x.yaml", "configs/y.yaml", {"m": {"value": 1.0}}, target)
+    central = table[table["central"]].iloc[0]
+    assert entry["member"] == int(central["member"]) and entry["objective"] == central["objective"]
+    import json
+    assert json.loads(target.read_text())["topologies"]["strapped"]["values"] == entry["values"]
+    with pytest.raises(SpecError, match="central member"):
+        record_member(table.assign(central=False), "strapped", "configs/x.yaml", "configs/y.yaml", {}, target)
+    what_if = tmp_path / "what_if.yaml"
+    what_if.write_text(yaml.safe_dump({"calibration": str(CONFIGS / "calibrate_plausible.yaml"), "members": 4,
+                                       "set": {"design.misalignment_mm": 2.0}}))
+    result = runner.invoke(app, ["ensemble", str(what_if), "--apply", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert "what-if" in result.output

@@ -1,7 +1,11 @@
 """The paper's virtual experiments (§4.3): each hypothesis's direction, checked on our model.
 
-On the calibrated default model (models/README.md) every hypothesis goes the paper's way and every
-excitation bound the experiments set binds for part of the trial (none is a no-op).
+On the default patient (the plausible ensemble's central member, models/README.md) hypotheses (iii)-(v)
+go the paper's way; (i) and (ii) do not, in every member of the ensemble, for a reason of this finger's
+physics that the tests below assert instead: its flexors work passively (the calibrated wrist, 45 deg
+extended, stretches them; FDSI's mean excitation is 0.0004 for 7.1 N) while its extensors and the
+device's cables do the active work. The paper's own directions are strict xfails in
+tests/workflows/test_reproduce.py.
 """
 
 import numpy as np
@@ -50,31 +54,24 @@ def _only(result):
     return result.comparison[0]
 
 
-def test_i_weak_fdsi_dystrophy_lowers_muscle_force_and_raises_exotendon_force(results):
-    """Paper §4.3.1: muscles -25.38 %, exotendons +4.12 % (Eq. 7)."""
+def test_i_weak_fdsi_dystrophy_lowers_fdsi_force_and_with_it_the_extension_the_device_supplies(results):
+    """Paper §4.3.1: muscles -25.38 %, exotendons +4.12 % (Eq. 7). Here FDSI's force is passive: halved F0
+    halves it (FDSI and the muscles' mean fall), and the extension TE supplies against it falls with it, so
+    the exotendons' mean falls too (measured -37 % and -47 %); the verdict follows the numbers."""
     c = _only(results["weak_fdsi"])
-    assert c["eq7_muscle_force_change_N"] < 0 and c["eq7_exotendon_force_change_N"] > 0
-    assert c["delta_force_N_FDSI"] < 0
-    assert results["weak_fdsi"].holds
+    assert c["delta_force_N_FDSI"] < 0 and c["eq7_muscle_force_change_N"] < 0
+    assert c["delta_force_N_TE"] < 0 and c["eq7_exotendon_force_change_N"] < 0
+    assert not results["weak_fdsi"].holds
 
 
-def test_i_weak_fdsi_excitation_lowers_muscle_force_and_raises_exotendon_force(results):
-    """Paper §4.3.1: muscles -13.76 %, exotendons +2.47 % with u_FDSI <= 0.05, which binds."""
+def test_i_weak_fdsi_excitation_cap_that_never_binds_changes_nothing(results):
+    """Paper §4.3.1: u_FDSI <= 0.05. The default patient's FDSI never reaches that excitation in the healthy
+    motion (it works passively), so the cap never binds: the experiment reports a no-op and every force
+    is the healthy one (a bound that is never active cannot change the QP's solution)."""
     c = _only(results["weak_fdsi_excitation"])
-    assert c["bound_active_frac"] > 0 and not c["no_op"]
-    assert c["eq7_muscle_force_change_N"] < 0 and c["eq7_exotendon_force_change_N"] > 0
-    assert results["weak_fdsi_excitation"].holds
-
-
-def test_the_larger_force_loss_needs_the_larger_exotendon_increase(results):
-    """Hypothesis (i)'s degree ("the higher the reduction in muscle force, the more extendon force will be
-    needed"): of the two weaknesses, the one that loses more muscle force needs more exotendon force. The
-    paper's dystrophy loses more (-25.38/+4.12 % against -13.76/+2.47 %); here the 0.05 cap does."""
-    a, b = _only(results["weak_fdsi"]), _only(results["weak_fdsi_excitation"])
-    assert a["eq7_muscle_force_change_N"] < 0 and b["eq7_muscle_force_change_N"] < 0
-    loses_more_a = a["eq7_muscle_force_change_N"] < b["eq7_muscle_force_change_N"]
-    needs_more_a = a["eq7_exotendon_force_change_N"] > b["eq7_exotendon_force_change_N"]
-    assert loses_more_a == needs_more_a
+    assert c["bound_active_frac"] == 0.0 and c["no_op"]
+    assert c["eq7_muscle_force_change_N"] == pytest.approx(0.0, abs=1e-9)
+    assert c["eq7_exotendon_force_change_N"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_a_bound_that_never_binds_is_reported_as_a_no_op():
@@ -94,10 +91,13 @@ def test_imbalance_bounds_bind_most_of_the_trial(results):
     assert not imbalance["no_op"] and imbalance["bound_active_frac"] > 0.5
 
 
-def test_ii_hypertonicity_raises_muscle_excitation_and_force(results):
+def test_ii_hypertonicity_on_a_finger_the_device_flexes_lowers_the_excitation(results):
+    """Paper §4.3.2: excitation +99.99 %, muscle force +32.93 %. The joint springs rest near extension; doubled,
+    they pull the flexed finger towards extension, which on the default patient its active muscles (the
+    extensors) supply while the device's cables flex it: less excitation (measured -7 %)."""
     c = _only(results["hypertonicity"])
-    assert c["eq8_muscle_excitation_change"] > 0 and c["eq7_muscle_force_change_N"] > 0
-    assert results["hypertonicity"].holds
+    assert c["eq8_muscle_excitation_change"] < 0
+    assert not results["hypertonicity"].holds
 
 
 def test_iii_imbalance_raises_joint_rms_error(results):

@@ -151,3 +151,20 @@ def test_a_prior_holds_a_value_the_objective_does_not_identify_near_its_centre(t
     pd.testing.assert_series_equal(rows["objective"], expected, check_names=False)
     best = rows[rows["feasible"]].sort_values("score").iloc[0]
     assert abs(best["misalignment_mm"] - 2.0) < abs(rows["misalignment_mm"] - 2.0).median()
+
+
+def test_cmaes_starts_at_the_priors_centres_and_is_deterministic_for_its_seed(tmp_path):
+    """sampler: cmaes (Optuna's CMA-ES) draws its first generation about the priors' centres (the box's
+    centre for a variable without one), and a seeded run repeats itself exactly."""
+    from fingerexo_cli.workflows.optimise import cmaes_start
+
+    priors = {"misalignment_mm": {"mean": 2.0, "sd": 0.5, "source": "test"}}
+    config = tiny(tmp_path, n_trials=6, sampler="cmaes",
+                  objective={"terms": {"mean_force_N_TE": 0.0}, "priors": priors})
+    assert cmaes_start(load_optimization(config).spec) == {"joints.mcp.stiffness_scale": 1.75, "misalignment_mm": 2.0}
+    runs = [pd.read_parquet(run_optimization(config, tmp_path / f"out{k}", workers=1, executor="serial",
+                                             progress=False).out_dir / "metrics.parquet") for k in (0, 1)]
+    same = ["eval", "case_id", "joints.mcp.stiffness_scale", "misalignment_mm", "objective", "score", "mean_force_N_TE"]
+    pd.testing.assert_frame_equal(runs[0][same], runs[1][same])
+    # about the start: the first generation's misalignment nearer 2 mm than the box's centre (5 mm) is
+    assert (abs(runs[0]["misalignment_mm"] - 2.0) < 3.0).mean() >= 0.5

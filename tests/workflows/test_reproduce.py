@@ -110,41 +110,66 @@ def _verdicts(out):
     return {f["key"]: f["verdict"] for f in json.loads((out / "scorecard.json").read_text())["findings"]}
 
 
-def test_reproduce_on_the_default_model_shows_the_springs_in_the_load_path(reproduced):
-    """The directions the default (calibrated, strapped) model shows: stiffer springs raise the joint
-    reactions (Fig 12, and over the grid) and the exotendon force over the grid, tracking improves with
-    stiffness and more with k3 than k4 (Figs 9-10), the exotendons carry most of the force (§4.2.3), and
-    every virtual experiment goes the paper's way (§4.3)."""
+def test_the_findings_that_hold_in_every_member_of_the_ensemble_hold_on_the_default(reproduced):
+    """The verdicts `fingerexo reproduce --ensemble models/ensemble_plausible.csv` gives in all eight members
+    (README, "Every finding over an ensemble of plausible fits") hold on the default model, its central
+    member, on this 16-case study too: tracking, the reactions' smoothness and DIP < PIP < MCP order, k1
+    and k2 in the load path, the exotendons carrying most of the force with the muscles' force flat over
+    stiffness, imbalance, contracture and recovery; two healthy targets calibrated, the muscle force not
+    met (the trade-off). Findings undetermined over the ensemble (tracking vs stiffness, k3 vs k4 on the
+    finger error) are not asserted either way: on one fit they are knife-edge."""
     out, _ = reproduced
     verdicts = _verdicts(out)
-    for key in ("healthy_tracking", "reaction_rises", "reaction_rises_grid", "exotendon_force_rises_grid",
-                "tracking_improves_stiffness", "finger_error_k3_over_k4", "reaction_smoother", "reaction_order",
-                "exotendons_carry_most", "weak_fdsi", "weak_fdsi_excitation", "weakness_degree", "hypertonicity",
-                "imbalance", "contracture", "recovery"):
+    for key in ("healthy_tracking", "reaction_smoother", "reaction_order", "k1_k2_load_path",
+                "exotendons_carry_most", "muscle_force_flat", "imbalance", "contracture", "recovery"):
         assert verdicts[key] == "holds", key
-    for key in ("healthy_mean_muscle_force_N", "healthy_mean_exotendon_force_N", "healthy_mean_muscle_excitation"):
+    for key in ("healthy_mean_exotendon_force_N", "healthy_mean_muscle_excitation"):
         assert verdicts[key] == "calibrated", key
+    assert verdicts["healthy_mean_muscle_force_N"] == "not met"
 
 
 @pytest.mark.xfail(strict=True, reason="k3 and k4 both act between the grounded base and the proximal link, "
-                   "which is strapped to the proximal phalanx; k4's socket lies farther from the hinge (8 mm along "
-                   "the link against k3's 3 mm post), so per N/m it loads MCP more")
+                   "which is strapped to the proximal phalanx; k4's socket lies farther from the hinge (13 mm along "
+                   "the link against k3's 5 mm post), so per N/m it loads MCP more")
 def test_joint_reaction_follows_k3_more_than_k4(reproduced):
     assert _verdicts(reproduced[0])["reaction_k3_over_k4"] == "holds"
 
 
-@pytest.mark.xfail(strict=True, reason="k1 and k2 carry load (peak 1.2 and 2.3 N) but the joint reactions "
-                   "(72 N) and cable tensions (19 N) are set by forces ten times larger: k1 moves them by < 1 %")
-def test_k1_and_k2_change_the_reaction_or_exotendon_force_by_2_percent(reproduced):
-    assert _verdicts(reproduced[0])["k1_k2_load_path"] == "holds"
+@pytest.mark.xfail(strict=True, reason="the joint reactions are set by the cables' co-contraction (TE against "
+                   "TFP and TFD) over the passive flexors of the extended wrist; the dorsal springs, stretched by "
+                   "flexion, pull towards extension as TE does, so a stiffer spring takes over part of TE's "
+                   "tension instead of adding to the load (departs in 8 of 8 members)")
+def test_joint_reactions_rise_with_stiffness(reproduced):
+    verdicts = _verdicts(reproduced[0])
+    assert verdicts["reaction_rises"] == "holds" or verdicts["reaction_rises_grid"] == "holds"
 
 
-def test_no_shipped_experiment_is_a_no_op(reproduced):
-    """The excitation bounds bind for part of the trial: u_FDSI <= 0.05, the flexors' 0.8 floor and the 15 %
-    recovery. The 85 % recovery bound does not (the healthy finger-muscle excitations peak at 0.21): that
-    variant is the healthy finger, and the experiment compares 15 % against it."""
+@pytest.mark.xfail(strict=True, reason="FDSI works passively on the default patient (the extended wrist stretches "
+                   "it: mean excitation 0.0004 for 7.1 N): halving its F0 halves a passive flexion force, so the "
+                   "extension the device's TE supplies against it falls too (exotendons -47 %), and the 0.05 "
+                   "excitation cap never binds (departs in 8 of 8 members)")
+def test_a_weak_fdsi_needs_more_exotendon_force(reproduced):
+    verdicts = _verdicts(reproduced[0])
+    assert verdicts["weak_fdsi"] == "holds" or verdicts["weak_fdsi_excitation"] == "holds"
+
+
+@pytest.mark.xfail(strict=True, reason="the joint springs rest near extension (MCP 12.9, PIP/DIP 1.6 deg): doubled, "
+                   "they pull the finger towards extension, which on the default patient its active muscles, the "
+                   "extensors, supply (the device flexes it), so they need 5-7 % less excitation (8 of 8 members)")
+def test_hypertonicity_needs_more_excitation(reproduced):
+    assert _verdicts(reproduced[0])["hypertonicity"] == "holds"
+
+
+def test_the_experiments_bounds_bind_or_are_reported_as_no_ops(reproduced):
+    """The flexors' 0.8 floor (imbalance) and the 15 % recovery bound bind for part of the trial. The paper's
+    u_FDSI <= 0.05 cannot on the default patient: its healthy FDSI never reaches that excitation (it works
+    passively), and the experiment says so (`no_op`). The 85 % recovery bound does not bind either (the
+    healthy finger-muscle excitations stay below 0.85): that variant is the healthy finger, and the
+    experiment compares 15 % against it."""
     out, _ = reproduced
-    for name, variant in (("weak_fdsi_excitation", "weak_fdsi_excitation"), ("imbalance", "imbalance"),
-                          ("recovery", "recovery_15")):
+    for name, variant in (("imbalance", "imbalance"), ("recovery", "recovery_15")):
         comparison = pd.read_parquet(out / "experiments" / name / "comparison.parquet").set_index("variant")
         assert comparison.loc[variant, "bound_active_frac"] > 0 and not comparison.loc[variant, "no_op"], name
+    comparison = pd.read_parquet(out / "experiments" / "weak_fdsi_excitation" / "comparison.parquet").set_index("variant")
+    assert comparison.loc["weak_fdsi_excitation", "bound_active_frac"] == 0.0
+    assert comparison.loc["weak_fdsi_excitation", "no_op"]

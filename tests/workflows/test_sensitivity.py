@@ -31,8 +31,8 @@ def test_ranks_the_parameter_that_matters_first(tmp_path):
     summary = run_sensitivity(cheap(tmp_path), out, executor="serial", progress=False)
     indices = pd.read_csv(out / "indices.csv").set_index("parameter")
     assert indices.loc["joints.mcp.stiffness_scale", "rank"] == 1
-    # measured mu*: 0.28 against 0.041 (x 6.9; > 10 before DIP's damping was sized with the joint's armature)
-    assert indices.loc["joints.mcp.stiffness_scale", "mu_star"] > 4 * indices.loc["joints.dip.damping_scale", "mu_star"]
+    # measured mu*: 0.48 against 0.16 on the plausible default (x 3.0; x 6.9 on the earlier default)
+    assert indices.loc["joints.mcp.stiffness_scale", "mu_star"] > 2 * indices.loc["joints.dip.damping_scale", "mu_star"]
     table = pd.read_parquet(out / "metrics.parquet")
     assert len(table) == summary.n_points == 6 and (table["status"] == "ok").all()
     assert {"point", "trajectory", "case_id", "joints.mcp.stiffness_scale", "mean_force_N_TE"} <= set(table.columns)

@@ -16,9 +16,9 @@ HOLD = {"mcp": {"amplitude_deg": 0.0, "offset_deg": 30.0}, "pip": {"amplitude_de
 DELTA_DEG = 3.0
 
 
-def _held_trial(duration_s):
+def _held_trial(duration_s, design=None):
     spec = TrialSpec(trajectory={"duration_s": duration_s, "joints": HOLD,
-                                 "coupled": {"dip": {"source": "pip", "ratio": 0.6666667}}})
+                                 "coupled": {"dip": {"source": "pip", "ratio": 0.6666667}}}, design=design or {})
     built = build_model(spec)
     return built, reference_from_spec(built.trial.trajectory)
 
@@ -155,14 +155,16 @@ def test_weak_muscles_leave_the_reserves_at_their_bound_and_never_past_it():
 
 def test_the_initial_equilibrium_starts_the_finger_at_rest():
     """Activations solved to hold the start posture: the held finger moves less than 0.5 deg over the first
-    interval. From zero activations it falls (12.5 deg at DIP after 30 ms, with the joints' armature:
-    infeasible within the first few intervals)."""
+    interval. From zero activations it falls: on the default patient PIP flexes 9 deg in 40 ms (the
+    passive flexors of its extended wrist; the prior design fell 12.5 deg at DIP in 30 ms and left the
+    10 deg guard), so the claim is the fall, more than 2 deg within the first 40 ms, or the guard."""
     built, reference = _held_trial(0.05)
     traj = run_cmc(built, built.trial.cmc, reference, 0.05)
     assert traj.status == "ok", traj.reason
     assert np.rad2deg(np.abs(traj.qpos[1, traj.tracked_qpos] - traj.qpos[0, traj.tracked_qpos])).max() < 0.5
     cold = run_cmc(built, built.trial.cmc.model_copy(update={"initial_equilibrium": False}), reference, 0.05)
-    assert cold.status == "infeasible" and cold.t_end_s <= 0.03 + 1e-9, cold.reason
+    drift_deg = np.rad2deg(np.abs(cold.qpos[:, cold.tracked_qpos] - cold.qpos[0, cold.tracked_qpos])).max()
+    assert cold.status == "infeasible" or drift_deg > 2.0, (cold.reason, drift_deg)
     assert cold.n == round(cold.t_end_s / 0.01)        # the intervals that finished are kept
 
 
@@ -202,15 +204,16 @@ def test_the_recorded_activations_and_the_loops_own_accounting():
 
 
 def test_a_device_commands_the_whole_cable_tension_its_pretension_included():
-    """On the default model the exotendons are musculotendon units with passive force (the calibrated
-    cable pretension): the device's tension is the cable's whole
+    """Where the exotendons are musculotendon units with passive force (a cable pretension: here the
+    default with exotendon_fpmax 0.52, what the pretension-fitted calibration found; the default's
+    cables have none): the device's tension is the cable's whole
     tension, so the activation it commands adds only what the pretension lacks, and the cable it wants at
     its floor carries the pretension alone. A zero-torque device on the held finger (MCP 30, PIP 40 deg; the delivered
     tension checked after the 10 ms actuator lag has settled): each cable within 2 % of the commanded
-    tension, where a command taken for the active part alone overshoots by the pretension (TFD by 100 %)."""
+    tension, where a command taken for the active part alone overshoots by the pretension."""
     from fingerexo_cli.control import CONTROLLERS
 
-    built, reference = _held_trial(0.1)
+    built, reference = _held_trial(0.1, design={"exotendon_fpmax": 0.52})
     assert built.model.actuator_gainprm[built.exotendon_ids[0], 0] > 0    # a muscle-type cable
     device = CONTROLLERS["torque"](torque_Nm=(0.0, 0.0, 0.0), ki=0.0, rate_hz=100.0)
     traj = run_cmc(built, built.trial.cmc, reference, 0.1, device=device)
@@ -218,7 +221,7 @@ def test_a_device_commands_the_whole_cable_tension_its_pretension_included():
     commanded = traj.extras["device_tension_N"][-2]          # held from t = 0.08 s on
     delivered = -traj.actuator_force[-1, built.exotendon_ids]
     passive = delivered - (-traj.active_force[-1, built.exotendon_ids])
-    assert passive.max() > 5.0                                # the cables do carry a pretension
+    assert passive.max() > 2.0        # the cables do carry a pretension, above the 0.5 N floor (TFD 3.2 N here)
     np.testing.assert_allclose(delivered, commanded, rtol=0.02)
 
 
