@@ -148,18 +148,15 @@ def test_calibration_table_values_are_inside_the_physical_bounds():
 
 
 def test_the_shipped_default_reproduces_its_recorded_calibration(healthy_result):
-    """The healthy trial on models/finger_exo.xml gives the calibration targets the calibration recorded for
-    its best design (the [CAL] values are applied exactly; the CMC is deterministic). The record was made
-    on the model of its time: MuJoCo's soft default range stops, no joint armature, and the QP step of its
-    time (a hand-written active-set step). DAQP's exact optima moved the targets by < 1e-3; the stiff range
-    stops and the joints' armature (``anatomy.JOINT_LIMIT_*``, ``JOINT_ARMATURE_KGM2``) move them by
-    < 0.3 % (measured: muscle force +0.02 %, exotendon force +0.21 %, excitation -0.06 %) and improve
-    tracking (RMS MCP 0.81 -> 0.48, PIP 1.87 -> 1.18, DIP 2.39 -> 1.73 deg). The values were not refitted."""
+    """The healthy trial on models/finger_exo.xml gives the metrics the calibration recorded for the design
+    it was built from (the ensemble's central member: its [CAL] values are applied exactly and the CMC is
+    deterministic), to the solver's and the library versions' rounding (the lower-bound versions differ in
+    the ninth digit)."""
     recorded = json.loads(A.CALIBRATION_FILE.read_text())["topologies"][A.DEFAULT_TOPOLOGY]["metrics"]
     for name in ("mean_muscle_force_N", "mean_exotendon_force_N", "mean_muscle_excitation"):
-        assert healthy_result.metrics[name] == pytest.approx(recorded[name], rel=5e-3), name
+        assert healthy_result.metrics[name] == pytest.approx(recorded[name], rel=1e-3), name
     for joint in ("mcp", "pip", "dip"):
-        assert healthy_result.metrics[f"rms_deg_{joint}"] <= recorded[f"rms_deg_{joint}"], joint
+        assert healthy_result.metrics[f"rms_deg_{joint}"] == pytest.approx(recorded[f"rms_deg_{joint}"], rel=1e-3), joint
 
 
 def test_calibration_is_reproducible_and_records_its_best_feasible_design(tmp_path):
