@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from fingerexo_cli.errors import FingerexoError, SpecError
+from fingerexo_cli.errors import FingerexoError, ModelError, SpecError
 from fingerexo_cli.names import ExecutorKind, SeriesMode
 from fingerexo_cli.paths import DEFAULT_MODEL, REPO_ROOT
 
@@ -206,6 +206,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise typer.Exit()
     if out is None:
         raise SpecError("synth: option '--out' is required (a .csv or .parquet file)")
+    if not exotendons:
+        raise ModelError(f"--model {model}: the model has no exotendon actuator (TFD, TFP, TE): no cable to drive")
     if input_design not in ("multisine", "staircase"):
         raise SpecError(f"--input: '{input_design}' is not an input design (allowed: multisine, staircase)")
     hidden = parse_effects(effect, location, param, built, exotendons)

@@ -41,6 +41,20 @@ CASES = [
     ("study-duplicate-key", "sweep", "s.yaml", STUDY + "series: none\nseries: full\n", "duplicate key 'series'"),
     ("study-negative-weight", "sweep", "s.yaml", STUDY + "sweep: {parameters: {cmc.weights.mcp: [-1]}}\n",
      "must be >= 0"),
+    ("yaml11-octal", "run", "t.yaml", MODEL + "k1: 0750\n", "'k1': must be a number, not the string '0750'"),
+    ("yaml11-sexagesimal", "run", "t.yaml", MODEL + "k1: 5:00\n", "'k1': must be a number, not the string '5:00'"),
+    ("yaml11-yes", "run", "t.yaml", MODEL + "cmc: {kp: yes}\n", "'cmc.kp': must be a number, not the string 'yes'"),
+    ("boolean-for-a-number", "run", "t.yaml", MODEL + "k1: true\n", "'k1': must be a number, not the boolean true"),
+    ("recovery-level-above-one", "sweep", "s.yaml", STUDY + "pathology: [{name: recovery, level: 1.5}]\n",
+     "'pathology.0.level': recovery: 1.5 is outside [0, 1]"),
+    ("unknown-reference-joint", "run", "t.yaml",
+     MODEL + "trajectory: {joints: {mcp: {amplitude_deg: 30}, pip: {amplitude_deg: 30}, foo: {amplitude_deg: 10}}}\n",
+     "'trajectory.joints': unknown joint 'foo' (model has: dip, mcp, pip)"),
+    ("unknown-held-joint", "run", "t.yaml", MODEL + "trajectory: {held_deg: {dipp: 0}}\n",
+     "'trajectory.held_deg': unknown joint 'dipp'"),
+    ("study-unknown-reference-joint", "sweep", "s.yaml",
+     STUDY + "sweep: {parameters: {trajectory.joints.foo.amplitude_deg: [5, 10]}}\n",
+     "'trajectory.joints': unknown joint 'foo'"),
 ]
 
 
@@ -55,6 +69,35 @@ def test_bad_input_is_one_line_naming_file_and_field_exit_2(tmp_path, command, n
     assert len(lines) == 1, result.output
     assert str(path) in lines[0] and text in lines[0], lines[0]
     assert not out.exists(), "a refused input must not create the output folder"
+
+
+def test_a_joint_of_more_than_one_angle_cannot_be_held(tmp_path):
+    """A ball or free joint is not one angle: holding it is refused before anything runs (a model built
+    here: a pendulum on a ball joint with one hinge below it)."""
+    model = tmp_path / "ball.xml"
+    model.write_text("""<mujoco><worldbody><body name="a"><joint name="root" type="ball"/>
+      <geom size="0.01" mass="0.01"/><body name="b" pos="0 0 -0.1"><joint name="knee" axis="0 1 0"/>
+      <geom size="0.01" mass="0.01"/></body></body></worldbody>
+      <actuator><motor name="m" joint="knee" gear="1"/></actuator></mujoco>""")
+    trial = tmp_path / "t.yaml"
+    trial.write_text(f"model: {model}\ntrajectory: {{duration_s: 0.1, joints: {{knee: {{amplitude_deg: 10}}}}, "
+                     "coupled: {}, held_deg: {root: 0}}\n")
+    result = runner.invoke(app, ["validate", str(trial)])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert "joint 'root' is a ball joint" in result.output and str(trial) in result.output
+    trial.write_text(f"model: {model}\ntrajectory: {{duration_s: 0.1, joints: {{knee: {{amplitude_deg: 10}}}}, "
+                     "coupled: {}, held_deg: {kneee: 0}}\n")
+    result = runner.invoke(app, ["validate", str(trial)])         # validate refuses an unknown name too
+    assert result.exit_code == 2 and "unknown joint 'kneee' (model has: knee, root)" in result.output
+
+
+@pytest.mark.parametrize("override, text", [("cmc.kp=on", "not the string 'on'"), ("k1=", "empty value"),
+                                            ("k1=0750", "not the string '0750'")])
+def test_a_yaml_1_1_or_empty_override_is_refused(tmp_path, override, text):
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(CONFIGS / "healthy.yaml"), "--set", override, "--out", str(out)])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert text in result.output and not out.exists()
 
 
 def test_validate_refuses_what_run_refuses(tmp_path):
@@ -111,13 +154,15 @@ def test_a_string_number_in_a_sweep_is_refused_before_anything_runs(tmp_path):
 EXPERIMENT = f"description: x\nhypothesis: i\ntrial: {CONFIGS / 'healthy.yaml'}\n"
 
 
-@pytest.mark.parametrize("variants, text", [
-    ("variants: {}\n", "variants"),
-    ("variants: {healthy: {pathology: [{name: weak_muscle_strength}]}}\n", "'healthy' is the baseline's name"),
-], ids=["no-variants", "variant-named-healthy"])
-def test_an_experiment_without_a_real_variant_is_refused(tmp_path, variants, text):
+@pytest.mark.parametrize("variants, text, hypothesis", [
+    ("variants: {}\n", "variants", "i"),
+    ("variants: {healthy: {pathology: [{name: weak_muscle_strength}]}}\n", "'healthy' is the baseline's name", "i"),
+    ("variants: {recovery_15: {pathology: [{name: recovery, level: 0.15}]}}\n",
+     "'variants': hypothesis v compares recovery_15 and recovery_85; missing recovery_85", "v"),
+], ids=["no-variants", "variant-named-healthy", "hypothesis-v-without-its-85-percent-variant"])
+def test_an_experiment_without_a_real_variant_is_refused(tmp_path, variants, text, hypothesis):
     path = tmp_path / "e.yaml"
-    path.write_text(EXPERIMENT + variants)
+    path.write_text(EXPERIMENT.replace("hypothesis: i", f"hypothesis: {hypothesis}") + variants)
     result = runner.invoke(app, ["experiment", str(path), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.strip().splitlines() if line.strip()]
@@ -155,6 +200,21 @@ def test_a_model_without_actuators_is_one_line(tmp_path):
                     "cmc: {weights: {mcp: 1000}}\n")
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "has no actuator for the CMC to drive" in result.output, result.output
+
+
+def test_synth_on_a_model_without_cables_is_one_line_not_a_native_crash(tmp_path):
+    """scipy's nnls is undefined on an empty matrix (it aborted the process with a double free, exit 134):
+    synth refuses a model without exotendons first, and holding_tensions has nothing to solve."""
+    from fingerexo_cli.workflows.diagnose.synth import holding_tensions
+    import mujoco
+
+    bare = tmp_path / "bare.xml"
+    bare.write_text('<mujoco><worldbody><body><joint name="mcp" type="hinge"/>'
+                    '<geom size="0.01"/></body></worldbody></mujoco>')
+    result = runner.invoke(app, ["synth", "--model", str(bare), "--out", str(tmp_path / "s.csv")])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert str(bare) in result.output and "no exotendon actuator" in result.output
+    assert holding_tensions(mujoco.MjModel.from_xml_path(str(bare)), []).shape == (0,)
 
 
 def test_a_pathology_parameter_that_is_not_a_number_is_one_line(tmp_path):

@@ -37,20 +37,48 @@ class Strict(BaseModel):
     @field_validator("*", mode="before")
     @classmethod
     def _numbers_are_not_strings(cls, value, info: ValidationInfo):
-        if isinstance(value, str) and _is_number_type(cls.model_fields[info.field_name].annotation):
-            raise ValueError("must be a number, not a string (write it unquoted)")
+        if _is_number_type(cls.model_fields[info.field_name].annotation):
+            if isinstance(value, bool):
+                raise ValueError(f"must be a number, not the boolean {str(value).lower()}")
+            if isinstance(value, str):
+                raise ValueError(f"must be a number, not the string {value!r} (YAML 1.2: write the number "
+                                 "unquoted, in decimal)")
         return value
 
 
-# YAML 1.1 (PyYAML) reads 7.5e2 and 1e6 as strings; YAML 1.2 and every user read them as numbers.
-_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$")
+# The YAML 1.2 core schema's scalars (https://yaml.org/spec/1.2.2/#1032-tag-resolution), replacing PyYAML's
+# YAML 1.1 ones: 5:00 is a string (not sexagesimal 300), yes/no/on/off strings (not booleans), 7.5e2 a
+# number. A decimal with a leading zero (0750: octal 488 in YAML 1.1, 750 in 1.2) is left a string, so a
+# number field refuses it instead of guessing.
+_BOOL_12 = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
+_INT_12 = re.compile(r"^(?:[-+]?(?:0|[1-9][0-9]*)|0o[0-7]+|0x[0-9a-fA-F]+)$")
+_FLOAT_12 = re.compile(r"^(?:[-+]?(?:\.[0-9]+|(?:0|[1-9][0-9]*)(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+                       r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$")
+_YAML11_TAGS = ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
 
 
 class _SpecLoader(yaml.SafeLoader):
-    """Safe YAML with YAML 1.2 scientific notation and duplicate keys refused."""
+    """Safe YAML read with the YAML 1.2 core schema, duplicate keys refused."""
 
 
+_SpecLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag not in _YAML11_TAGS]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_SpecLoader.add_implicit_resolver("tag:yaml.org,2002:bool", _BOOL_12, list("tTfF"))
+_SpecLoader.add_implicit_resolver("tag:yaml.org,2002:int", _INT_12, list("-+0123456789"))
 _SpecLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
+
+
+def _int_12(loader: _SpecLoader, node: yaml.ScalarNode) -> int:
+    text = loader.construct_scalar(node)
+    if text.startswith("0o"):
+        return int(text[2:], 8)
+    if text.startswith("0x"):
+        return int(text[2:], 16)
+    return int(text, 10)
+
+
+_SpecLoader.add_constructor("tag:yaml.org,2002:int", _int_12)
 
 
 def _mapping_without_duplicates(loader: _SpecLoader, node: yaml.MappingNode, deep: bool = False):
@@ -123,6 +151,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     key = key.strip()
     if not key:
         raise SpecError(f"--set {text!r}: empty key")
+    if not raw.strip():
+        raise SpecError(f"--set {text!r}: empty value (write KEY=VALUE; to keep the default, leave the key out)")
     try:
         value = parse_yaml_value(raw)
     except yaml.YAMLError:

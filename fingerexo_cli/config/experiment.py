@@ -42,8 +42,16 @@ class ExperimentSpec(Strict):
         return value
 
 
+# Variants a hypothesis compares by name (the others compare every variant against the healthy baseline).
+NEEDED_VARIANTS = {"v": ("recovery_15", "recovery_85")}
+
+
 def load_experiment(path: Path) -> ExperimentSpec:
     spec = validate_as(ExperimentSpec, read_yaml(path), path)
     if spec.hypothesis not in HYPOTHESES:
         raise SpecError(f"{path}: field 'hypothesis': must be one of {', '.join(HYPOTHESES)}, got {spec.hypothesis!r}")
+    missing = [v for v in NEEDED_VARIANTS.get(spec.hypothesis, ()) if v not in spec.variants]
+    if missing:
+        raise SpecError(f"{path}: field 'variants': hypothesis {spec.hypothesis} compares "
+                        f"{' and '.join(NEEDED_VARIANTS[spec.hypothesis])}; missing {', '.join(missing)}")
     return spec

@@ -45,6 +45,28 @@ def _muscle_field(trial: dict, muscle: str, key: str, factor: float) -> None:
     entry[key] = float(entry.get(key, 1.0)) * float(factor)
 
 
+class OutOfRange(ValueError):
+    """A pathology parameter outside what it can mean (refused, never clipped)."""
+
+    def __init__(self, parameter: str, value: float, allowed: str):
+        super().__init__(f"{value!r} is outside {allowed}")
+        self.parameter = parameter
+
+
+def _excitation(parameter: str, value: float) -> float:
+    value = float(value)
+    if not 0.0 <= value <= 1.0:
+        raise OutOfRange(parameter, value, "[0, 1] (a share of full excitation)")
+    return value
+
+
+def _factor(value: float) -> float:
+    value = float(value)
+    if not value > 0.0:
+        raise OutOfRange("factor", value, "(0, inf) (a scale of the nominal value)")
+    return value
+
+
 def _bound(trial: dict, actuator: str, hi: float, lo: float = 0.0) -> None:
     """Narrow the actuator's excitation bounds to [lo, hi] (an edit never widens them)."""
     bounds = trial.setdefault("excitation_bounds", {})
@@ -54,13 +76,13 @@ def _bound(trial: dict, actuator: str, hi: float, lo: float = 0.0) -> None:
 
 @_edit
 def weak_muscle_strength(trial: dict, muscle: str = "FDSI", factor: float = 0.5) -> EditResult:
-    _muscle_field(trial, muscle, "f0_scale", factor)
+    _muscle_field(trial, muscle, "f0_scale", _factor(factor))
     return EditResult(trial)
 
 
 @_edit
 def weak_muscle_excitation(trial: dict, muscle: str = "FDSI", max: float = 0.05) -> EditResult:  # noqa: A002
-    _bound(trial, muscle, hi=max)
+    _bound(trial, muscle, hi=_excitation("max", max))
     return EditResult(trial, (muscle,))
 
 
@@ -68,26 +90,30 @@ def weak_muscle_excitation(trial: dict, muscle: str = "FDSI", max: float = 0.05)
 def hypertonicity(trial: dict, factor: float = 2.0, joints: tuple[str, ...] = FINGER_JOINTS) -> EditResult:
     for joint in joints:
         entry = trial.setdefault("joints", {}).setdefault(joint, {})
-        entry["stiffness_scale"] = float(entry.get("stiffness_scale", 1.0)) * float(factor)
+        entry["stiffness_scale"] = float(entry.get("stiffness_scale", 1.0)) * _factor(factor)
     return EditResult(trial)
 
 
 @_edit
 def imbalance(trial: dict, min: float = 0.8, max: float = 1.0,  # noqa: A002
               muscles: tuple[str, ...] = FLEXORS) -> EditResult:
+    lo, hi = _excitation("min", min), _excitation("max", max)
+    if lo > hi:
+        raise OutOfRange("min", lo, f"[0, max = {hi:g}]")
     for muscle in muscles:
-        _bound(trial, muscle, lo=min, hi=max)
+        _bound(trial, muscle, lo=lo, hi=hi)
     return EditResult(trial, tuple(muscles))
 
 
 @_edit
 def contracture(trial: dict, muscle: str = "FDSI", factor: float = 0.9) -> EditResult:
-    _muscle_field(trial, muscle, "l_opt_scale", factor)
+    _muscle_field(trial, muscle, "l_opt_scale", _factor(factor))
     return EditResult(trial)
 
 
 @_edit
 def recovery(trial: dict, level: float = 0.85, muscles: tuple[str, ...] = MUSCLES) -> EditResult:
+    level = _excitation("level", level)
     for muscle in muscles:
         _bound(trial, muscle, hi=level)
     return EditResult(trial, tuple(muscles))
@@ -117,6 +143,8 @@ def apply_pathologies(trial: dict[str, Any], edits: list[dict[str, Any]], source
             result = PATHOLOGIES[name](trial, **edit)
         except TypeError as exc:
             raise SpecError(f"{source}: field 'pathology.{k}': {name}: {exc}") from None
+        except OutOfRange as exc:
+            raise SpecError(f"{source}: field 'pathology.{k}.{exc.parameter}': {name}: {exc}") from None
         except ValueError:
             numbers = ", ".join(f"{key}={value!r}" for key, value in edit.items())
             raise SpecError(f"{source}: field 'pathology.{k}': {name}: its parameters must be numbers "

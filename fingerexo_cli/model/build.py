@@ -100,6 +100,20 @@ def _check_names(kind: str, field_name: str, names, available, source) -> None:
                             f"(model has: {', '.join(sorted(available)) or 'none'})")
 
 
+def _check_trajectory_names(trial: TrialSpec, joints: dict, source) -> None:
+    """Every joint the reference moves, couples or holds is one of the model's, and a held joint is one
+    angle (a hinge or a slide, not a ball or a free joint)."""
+    trajectory = trial.trajectory
+    _check_names("joint", "trajectory.joints", trajectory.joints, joints, source)
+    _check_names("joint", "trajectory.coupled", trajectory.coupled, joints, source)
+    _check_names("joint", "trajectory.held_deg", trajectory.held_deg, joints, source)
+    one_angle = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    for name in [*trajectory.joints, *trajectory.coupled, *trajectory.held_deg]:
+        if joints[name].type not in one_angle:
+            raise SpecError(f"{source}: field 'trajectory': joint '{name}' is a {joints[name].type.name[6:].lower()} "
+                            "joint; only a hinge or a slide joint follows or holds one angle")
+
+
 def _apply_misalignment(spec: mujoco.MjSpec, value_mm: float, source) -> float:
     try:
         current = float(spec.numeric("misalignment_mm").data[0])
@@ -224,6 +238,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     tendons = _named(spec.tendons)
     joints = _named(spec.joints)
     actuators = _named(spec.actuators)
+    _check_trajectory_names(trial, joints, source)
 
     for name in SPRINGS:
         value = getattr(trial, name)

@@ -34,7 +34,7 @@ from fingerexo_cli.workflows.ensemble import member_models, read_table
 from fingerexo_cli.workflows.experiments import ExperimentResult, list_experiments, run_experiment
 from fingerexo_cli.batch.single import run_trial_to_folder
 from fingerexo_cli.batch.study import run_study
-from fingerexo_cli.batch.plan import load_trial
+from fingerexo_cli.batch.plan import load_study, load_trial
 from fingerexo_cli.io.store import claimed_folder, write_csv, write_manifest, write_text
 from fingerexo_cli.names import FINGER_JOINTS, SPRINGS
 from fingerexo_cli.paths import CONFIGS_DIR
@@ -403,6 +403,16 @@ def _study_file(out: Path, base: Path, model: Path | None) -> Path:
     return write_text(out / base.name, yaml.safe_dump(data, sort_keys=False))
 
 
+def _check_stiffness_study(path: Path) -> None:
+    """The scorecard reads slopes over k1-k4: the study must be valid and sweep each of them over at least
+    two values (checked before any work)."""
+    plan = load_study(path)
+    flat = [k for k in SPRINGS if len({case.params.get(k) for case in plan.cases} - {None}) < 2]
+    if flat:
+        raise SpecError(f"{path}: field 'sweep': the stiffness study must sweep each of {', '.join(SPRINGS)} over "
+                        f"at least two values; {', '.join(flat)} not swept")
+
+
 def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None = None, workers: int | None = None,
               executor: str = "process", progress: bool = True, study: Path | str | None = None,
               log: Callable[[str], None] | None = None) -> ReproduceResult:
@@ -418,6 +428,7 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
     base_study = Path(study) if study is not None else (FULL_STUDY if full else SLICE_STUDY)
     if not base_study.is_file():
         raise SpecError(f"--study {study}: file not found")
+    _check_stiffness_study(base_study)
     overrides = [f"model={model_path}"] if model_path is not None else []
     with claimed_folder(out_dir, "reproduce") as out:
         log("healthy, low and high stiffness trials")

@@ -25,10 +25,11 @@ def holds(request):
 
 
 def test_relaxed_finger_rests_inside_its_range(holds):
-    """No activation (the device, where donned, at zero command: its cables' pretension only)."""
+    """No activation (the device, where donned, at zero command): no joint past its range by more than 2 deg
+    at any moment of the hold (measured 0.4-0.8 deg while the finger settles from the straight start)."""
     _, h = holds
     assert h["relaxed"].settled_past_range_deg.max() <= 2.0, h["relaxed"]
-    assert h["relaxed"].past_range_deg.max() <= 5.0, h["relaxed"]
+    assert h["relaxed"].past_range_deg.max() <= 2.0, h["relaxed"]
 
 
 @pytest.mark.parametrize("group", ["flexors", "extensors", "all"])
@@ -40,6 +41,10 @@ def test_full_excitation_is_held_at_the_stops(holds, group):
     path, h = holds
     assert h[group].settled_past_range_deg.max() <= 2.0, h[group]
     assert h[group].past_range_deg.max() <= 8.0, h[group]
+    if group == "flexors" and path in ("finger.xml", "finger_exo.xml"):
+        # the default models: the flexors' step passes a stop by no more than 5 deg at any moment
+        # (measured 4.6 and 4.4 deg; the rocking model's lighter links 5.5 deg, within the 8 above)
+        assert h[group].past_range_deg.max() <= 5.0, h[group]
     if group == "flexors":
         model = mujoco.MjModel.from_xml_path(str(MODELS / path))
         upper = np.rad2deg([model.jnt_range[model.joint(j).id][1] for j in FINGER_JOINTS])

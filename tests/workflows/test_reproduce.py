@@ -173,3 +173,14 @@ def test_the_experiments_bounds_bind_or_are_reported_as_no_ops(reproduced):
     comparison = pd.read_parquet(out / "experiments" / "weak_fdsi_excitation" / "comparison.parquet").set_index("variant")
     assert comparison.loc["weak_fdsi_excitation", "bound_active_frac"] == 0.0
     assert comparison.loc["weak_fdsi_excitation", "no_op"]
+
+
+def test_a_study_that_does_not_sweep_every_spring_is_refused_before_any_work(tmp_path):
+    study = tmp_path / "k1_only.yaml"
+    study.write_text(yaml.safe_dump({"trial": str(CONFIGS / "healthy.yaml"), "series": "none",
+                                     "sweep": {"design": "grid", "parameters": {"k1": [250, 750]}}}))
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["reproduce", "--study", str(study), "--out", str(out)])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert str(study) in result.output and "k2, k3, k4 not swept" in result.output
+    assert not out.exists()

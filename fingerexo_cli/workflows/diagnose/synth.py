@@ -47,6 +47,8 @@ def holding_tensions(model: mujoco.MjModel, exotendons: list[str],
     mujoco.mju_sparse2dense(jac, data.ten_J, model.ten_J_rownnz, model.ten_J_rowadr, model.ten_J_colind)
     dofs = [named(model).dof(j) for j in joints]
     tendons = [named(model).tendon_of(e) for e in exotendons]
+    if not tendons or not dofs:       # an empty least-squares problem: nothing to hold (and nnls's C code
+        return np.zeros(len(tendons))  # is undefined on an empty matrix)
     tension, _ = nnls(jac[np.ix_(tendons, dofs)].T, passive[dofs])   # applied -J^T T balances the passive torque
     return tension
 
