@@ -41,6 +41,8 @@ CASES = [
     ("study-duplicate-key", "sweep", "s.yaml", STUDY + "series: none\nseries: full\n", "duplicate key 'series'"),
     ("study-negative-weight", "sweep", "s.yaml", STUDY + "sweep: {parameters: {cmc.weights.mcp: [-1]}}\n",
      "must be >= 0"),
+    ("unknown-bounded-actuator", "run", "t.yaml", MODEL + "excitation_bounds: {XYZ: [0, 1]}\n",
+     "'excitation_bounds': unknown actuator 'XYZ' (model has: EDCI, EIP, FDPI, FDSI, TE, TFD, TFP)"),
     ("yaml11-octal", "run", "t.yaml", MODEL + "k1: 0750\n", "'k1': must be a number, not the string '0750'"),
     ("yaml11-sexagesimal", "run", "t.yaml", MODEL + "k1: 5:00\n", "'k1': must be a number, not the string '5:00'"),
     ("yaml11-yes", "run", "t.yaml", MODEL + "cmc: {kp: yes}\n", "'cmc.kp': must be a number, not the string 'yes'"),

@@ -302,7 +302,8 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         raise ModelError(f"{path}: does not compile: {str(exc).splitlines()[0]}") from None
 
     actuator_names = list(named(model).actuator_names)
-    _check_names("actuator", "excitation_bounds", trial.excitation_bounds, actuator_names, source)
+    addressable = [n for n in actuator_names if not n.startswith(RESERVE_PREFIX)]   # not this package's reserves
+    _check_names("actuator", "excitation_bounds", trial.excitation_bounds, addressable, source)
     reserve_ids = np.array([actuator_names.index(RESERVE_PREFIX + j) for j in reserve_joint], dtype=int)
     muscle_ids = np.array([i for i in range(model.nu) if i not in set(reserve_ids)], dtype=int)
     if muscle_ids.size == 0:
@@ -314,7 +315,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
             raise ModelError(f"{path}: actuator '{actuator_names[i]}': activation dynamics type "
                              f"{model.actuator_dyntype[i]} is not supported by the CMC")
     if "exotendons" in trial.model_fields_set:      # the default names this package's device: may be absent
-        _check_names("actuator", "exotendons", trial.exotendons, actuator_names, source)
+        _check_names("actuator", "exotendons", trial.exotendons, addressable, source)
     exotendon_ids = np.array([actuator_names.index(n) for n in trial.exotendons if n in actuator_names], dtype=int)
     springs = {name: model.tendon(name).id for name in SPRINGS if name in tendons}
     if misalignment is None and "misalignment_mm" in {n.name for n in spec.numerics}:
