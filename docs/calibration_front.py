@@ -68,7 +68,7 @@ def main(run_dir: str, figure: str) -> None:
     ax.scatter(feasible["prior_term"], feasible["target_term"], s=8, color="0.7", label="feasible evaluations")
     ax.plot(edge["prior_term"], edge["target_term"], "o-", color="C0", label="non-dominated front")
     ensemble = Path(__file__).resolve().parents[1] / "models" / "ensemble_plausible.csv"
-    if ensemble.is_file() and len(sys.argv) > 3:
+    if ensemble.is_file() and "--members" in sys.argv[3:]:
         members = pd.read_csv(ensemble)
         ax.plot(members["prior_term"], members["objective"] - members["prior_term"], "s", mfc="none", color="C2",
                 ms=6, label="ensemble members")
