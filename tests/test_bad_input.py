@@ -102,6 +102,27 @@ def test_a_yaml_1_1_or_empty_override_is_refused(tmp_path, override, text):
     assert text in result.output and not out.exists()
 
 
+@pytest.mark.parametrize("kind, text", [("folder", "a folder, not a spec file"), ("device", "not a regular file"),
+                                        ("deep", "nested too deeply to be a spec")])
+def test_what_is_not_a_spec_file_says_what_it_is(tmp_path, kind, text):
+    """A folder named x.yaml, a device (/dev/null) and YAML nested 5000 deep (RecursionError in the parser)."""
+    import os
+
+    if kind == "folder":
+        path = tmp_path / "x.yaml"
+        path.mkdir()
+    elif kind == "device":
+        if not os.path.exists("/dev/null"):
+            pytest.skip("no /dev/null on this system")
+        path = "/dev/null"
+    else:
+        path = tmp_path / "deep.yaml"
+        path.write_text("k1: " + "[" * 5000 + "]" * 5000 + "\n")
+    result = runner.invoke(app, ["validate", str(path)])
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert str(path) in result.output and text in result.output
+
+
 def test_validate_refuses_what_run_refuses(tmp_path):
     path = tmp_path / "t.yaml"
     path.write_text(MODEL + "cmc: {weights: {mcp: -1000}}\n")

@@ -105,8 +105,10 @@ def read_yaml(path: Path) -> dict[str, Any]:
     """A spec file's top-level mapping. Missing, empty, binary, invalid YAML, duplicate keys and a
     top level that is not a mapping are one-line :class:`SpecError` s naming the file (and line)."""
     path = Path(path)
+    if path.is_dir():
+        raise SpecError(f"{path}: a folder, not a spec file")
     if not path.is_file():
-        raise SpecError(f"{path}: file not found")
+        raise SpecError(f"{path}: not a regular file" if path.exists() else f"{path}: file not found")
     try:
         text = path.read_text()
     except UnicodeDecodeError:
@@ -117,6 +119,8 @@ def read_yaml(path: Path) -> dict[str, Any]:
         raise SpecError(f"{path}: not a text file (a YAML spec is UTF-8 text)")
     try:
         data = yaml.load(text, Loader=_SpecLoader)  # noqa: S506 - a SafeLoader subclass
+    except RecursionError:
+        raise SpecError(f"{path}: nested too deeply to be a spec") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""

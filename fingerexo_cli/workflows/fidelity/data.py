@@ -87,7 +87,11 @@ def read_csv(path: Path | str, scale: float = 1.0) -> list[Point]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: moment-arm data file not found")
-    text = path.read_text(encoding="utf-8-sig")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.start} is 0x{exc.object[exc.start]:02x}): save the "
+                        "CSV as UTF-8") from None
     lines = text.splitlines()
     if not any(line.strip() for line in lines):
         raise DataError(f"{path}: empty file (expected a header line: {','.join(COLUMNS)})")

@@ -117,3 +117,14 @@ def test_cli_config_naming_what_the_model_or_data_lack_exits_2(tmp_path):
                       "muscles: {FDSI: {joints: [dip]}}\n")
     result = runner.invoke(app, ["fit-moment-arms", str(config), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "muscles.FDSI.joints" in result.output and "allowed: mcp, pip" in result.output
+
+
+def test_a_csv_that_is_not_utf8_is_one_line(tmp_path):
+    """A spreadsheet's Latin-1 export ('é' as byte 0xe9): a DataError naming the file and the byte, not a
+    UnicodeDecodeError."""
+    path = tmp_path / "latin1.csv"
+    path.write_bytes((HEADER + "FDPI,mcp,0,9,Ketchum é\n").encode("latin-1"))
+    with pytest.raises(DataError) as info:
+        read_csv(path)
+    message = str(info.value)
+    assert "\n" not in message and str(path) in message and "not UTF-8" in message and "0xe9" in message
