@@ -112,9 +112,7 @@ def test_what_is_not_a_spec_file_says_what_it_is(tmp_path, kind, text):
         path = tmp_path / "x.yaml"
         path.mkdir()
     elif kind == "device":
-        if not os.path.exists("/dev/null"):
-            pytest.skip("no /dev/null on this system")
-        path = "/dev/null"
+        path = os.devnull
     else:
         path = tmp_path / "deep.yaml"
         path.write_text("k1: " + "[" * 5000 + "]" * 5000 + "\n")
