@@ -20,10 +20,11 @@ SPRINGS = ("k1", "k2", "k3", "k4")
 
 class TrialStatus(StrEnum):
     """How a trial ended: ok; reserve_limited (tracked, but the reserves did more than cmc.max_reserve_ratio
-    of the work); infeasible (a numerical end: QP, divergence, tracking error past the limit); error."""
+    of the work); residual_limited (a free-floating root held by residuals past cmc.max_residual_ratio); infeasible (a numerical end: QP, divergence, tracking error past the limit); error."""
 
     OK = "ok"
     RESERVE_LIMITED = "reserve_limited"
+    RESIDUAL_LIMITED = "residual_limited"
     INFEASIBLE = "infeasible"
     ERROR = "error"
 

@@ -91,6 +91,11 @@ def test_a_joint_of_more_than_one_angle_cannot_be_held(tmp_path):
                      "coupled: {}, held_deg: {kneee: 0}}\n")
     result = runner.invoke(app, ["validate", str(trial)])         # validate refuses an unknown name too
     assert result.exit_code == 2 and "unknown joint 'kneee' (model has: knee, root)" in result.output
+    trial.write_text(f"model: {model}\ntrajectory: {{duration_s: 0.1, joints: {{knee: {{amplitude_deg: 10}}}}, "
+                     "coupled: {}, held_deg: {}}\ncmc: {reserve_joints: [root]}\n")
+    result = runner.invoke(app, ["validate", str(trial)])         # nor is a reserve on it one torque
+    assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+    assert "'cmc.reserve_joints': joint 'root' is a ball joint" in result.output
 
 
 @pytest.mark.parametrize("override, text", [("cmc.kp=on", "not the string 'on'"), ("k1=", "empty value"),

@@ -116,6 +116,16 @@ class CMCSettings(Strict):
         None, description="joints with a reserve actuator (default: the tracked finger joints, weight >= primary_weight)")
     reserve_torque_Nm: float = Field(0.001, description="reserve actuator optimal torque, N m (cost = (tau/this)^2)", gt=0)
     reserve_limit: float = Field(1000.0, description="reserve control bound, multiples of the optimal torque", gt=0)
+    residual_force_N: float = Field(
+        1.0, description="optimal force of the residual forces on a free-floating root, N (cost = (F/this)^2; "
+                         "OpenSim's RRA/CMC residual actuators, Delp et al. 2007)", gt=0)
+    residual_moment_Nm: float = Field(1.0, description="optimal moment of the root's residual moments, N m", gt=0)
+    residual_limit: float = Field(1.0e4, description="residual control bound, multiples of the optimal force "
+                                                     "(OpenSim's example RRA actuators: +-10000)", gt=0)
+    max_residual_ratio: float = Field(
+        0.05, description="peak residual force over the root subtree's weight above which a trial is "
+                          "'residual_limited' (peak residual forces under 5 % of the external force: "
+                          "Hicks et al. 2015, J Biomech Eng 137:020905)", gt=0)
     error_limit_deg: float = Field(10.0, description="tracking error that ends the trial as infeasible, deg", gt=0)
     timestep_s: float | None = Field(None, description="simulation time step, s (default: the model's)", gt=0, le=0.01)
     initial_equilibrium: bool = Field(True, description="start from activations that hold the initial posture")

@@ -265,7 +265,7 @@ def write_sto(path: Path | str, time: np.ndarray, columns: dict[str, np.ndarray]
 def write_trial_sto(out: Path | str, series: dict[str, np.ndarray], attrs: dict[str, list[str]],
                     model_path: Path | str, reserve_torque_Nm: float) -> list[Path]:
     """``fingerexo run --sto`` / ``export --to sto``: ``states.sto`` (q in degrees for hinge joints and
-    speeds per tracked joint, activation and fibre length (m) per muscle; every interval's start and the
+    speeds per tracked joint, then per hinge or slide joint the CMC did not track, activation and fibre length (m) per muscle; every interval's start and the
     end state at the trial's last time), ``controls.sto`` (excitation per actuator, reserve controls =
     torque / optimal torque) and ``actuator_forces.sto`` (tendon force per actuator, N; joint actuators'
     torque, N m; reserve torques, N m), one row per control interval. Speeds are the time derivative of
@@ -274,11 +274,17 @@ def write_trial_sto(out: Path | str, series: dict[str, np.ndarray], attrs: dict[
     time, q, tracked = state_samples(series, attrs)
     kinds = model_joints(model_path)
     qd = np.gradient(q, time, axis=0) if len(time) > 1 else np.zeros_like(q)
+    # the joints the CMC did not track (free fingers, joints an equality couples) from every joint's angle
+    others = [(k, j) for k, j in enumerate(attrs.get("joint_angle_rad", [])) if j not in tracked]
+    if others:
+        q = np.column_stack([q, *[_with_end(series, "joint_angle_rad", k, len(time)) for k, _ in others]])
+        qd = np.gradient(q, time, axis=0) if len(time) > 1 else np.zeros_like(q)
+    joints = [*tracked, *[j for _, j in others]]
     states: dict[str, np.ndarray] = {}
-    for k, joint in enumerate(tracked):
+    for k, joint in enumerate(joints):
         rotational = kinds.get(joint, "hinge") == "hinge"
         states[joint] = np.rad2deg(q[:, k]) if rotational else q[:, k]
-    for k, joint in enumerate(tracked):
+    for k, joint in enumerate(joints):
         rotational = kinds.get(joint, "hinge") == "hinge"
         states[f"{joint}_u"] = np.rad2deg(qd[:, k]) if rotational else qd[:, k]
     for key, suffix in (("activation", "activation"), ("fiber_length_m", "fiber_length")):

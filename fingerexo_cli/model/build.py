@@ -11,7 +11,11 @@ Edits (each a small function of the spec):
   L0' = s L0 and range' = (lengthrange - l_slack) / L0', i.e. range' = r0_slack + (range - r0_slack)/s
   where l_slack = lengthrange0 - range0 L0 (MuJoCo's muscle length mapping);
 * joint ``stiffness_scale`` / ``damping_scale``;
-* reserves: one motor per joint with degrees of freedom to track, gear = ``reserve_torque_Nm``.
+* reserves: one motor per joint with degrees of freedom to track, gear = ``reserve_torque_Nm``;
+* residuals: six motors on every free joint (a floating root): forces along the world axes, gear
+  ``residual_force_N``, and moments about the body's axes, gear ``residual_moment_Nm`` (MuJoCo's free
+  joint dofs), as OpenSim's RRA/CMC give the pelvis; the CMC holds the root at its initial pose with
+  them (:mod:`fingerexo_cli.sim.cmc.loop`).
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ from fingerexo_cli.model.index import named
 from fingerexo_cli.names import SPRINGS
 
 RESERVE_PREFIX = "reserve_"
+RESIDUAL_PREFIX = "residual_"
+RESIDUAL_AXES = ("FX", "FY", "FZ", "MX", "MY", "MZ")     # OpenSim's residual names (Delp et al. 2007)
 
 
 @dataclass
@@ -48,6 +54,8 @@ class BuiltModel:
     reserve_ids: np.ndarray
     reserve_joint: list[str]
     spring_tendon_ids: dict[str, int] = field(default_factory=dict)
+    residual_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))   # 6 per free root
+    residual_joint: list[str] = field(default_factory=list)       # the free joints, in residual order
     misalignment_mm: float | None = None
     trial: TrialSpec | None = None
 
@@ -188,13 +196,14 @@ def _default_trial() -> TrialSpec:
     return TrialSpec()
 
 
-def resolve_model_defaults(trial: TrialSpec, joint_names) -> TrialSpec:
+def resolve_model_defaults(trial: TrialSpec, joint_names, actuator_names=None) -> TrialSpec:
     """Fit the trial's default mappings to the model: drop the default tracking weights and held angles of
     joints the model does not have (the defaults name this package's finger and exoskeleton joints), also
     where a dotted override edited one entry of a default mapping (every default key still there); give
     every other joint the trajectory moves or holds the finger joints' weight (so any model's joints are
-    tracked without a weights list; joints the trajectory does not name are free). A mapping the user
-    wrote is kept as written, and checked by the build."""
+    tracked without a weights list; joints the trajectory does not name are free); keep of the default
+    exotendons those the model has (``actuator_names``; none: a model without the device). A mapping the
+    user wrote is kept as written, and checked by the build."""
     updates = {}
     joint_names = set(joint_names)
     defaults = _default_trial()
@@ -216,6 +225,10 @@ def resolve_model_defaults(trial: TrialSpec, joint_names) -> TrialSpec:
                 weights[joint] = DEFAULT_TRACKING_WEIGHT
     if weights != trial.cmc.weights:
         updates["cmc"] = trial.cmc.model_copy(update={"weights": weights})
+    if actuator_names is not None and "exotendons" not in trial.model_fields_set:
+        present = [name for name in trial.exotendons if name in set(actuator_names)]
+        if present != trial.exotendons:
+            updates["exotendons"] = present
     return trial.model_copy(update=updates) if updates else trial
 
 
@@ -233,7 +246,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         raise ModelError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from None
     if trial.design:
         spec = _regenerate(spec, trial.design, path, source)
-    trial = resolve_model_defaults(trial, [j.name for j in spec.joints])
+    trial = resolve_model_defaults(trial, [j.name for j in spec.joints], [a.name for a in spec.actuators])
 
     tendons = _named(spec.tendons)
     joints = _named(spec.joints)
@@ -281,6 +294,11 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     if trial.cmc.reserve_joints is not None:
         reserved = list(trial.cmc.reserve_joints)
         _check_names("joint", "cmc.reserve_joints", reserved, joints, source)
+        for name in reserved:
+            if joints[name].type not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise SpecError(f"{source}: field 'cmc.reserve_joints': joint '{name}' is a "
+                                f"{joints[name].type.name[6:].lower()} joint; a reserve acts on one hinge or "
+                                "slide (a free root gets its six residuals without asking)")
     else:
         reserved = [j for j in tracked if trial.cmc.weights.get(j, 0.0) >= trial.cmc.primary_weight]
     reserve_joint = []
@@ -293,6 +311,20 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         reserve.ctrllimited = 1
         reserve.ctrlrange = [-trial.cmc.reserve_limit, trial.cmc.reserve_limit]
         reserve_joint.append(name)
+    residual_joint = [j.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    for name in residual_joint:
+        if not name:
+            raise ModelError(f"{path}: a free joint has no name; the CMC's residuals need one to act on")
+        for k, axis in enumerate(RESIDUAL_AXES):
+            residual = spec.add_actuator()
+            residual.name = f"{RESIDUAL_PREFIX}{name}_{axis}"
+            residual.target = name
+            residual.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            gear = [0.0] * 6
+            gear[k] = trial.cmc.residual_force_N if k < 3 else trial.cmc.residual_moment_Nm
+            residual.gear = gear
+            residual.ctrllimited = 1
+            residual.ctrlrange = [-trial.cmc.residual_limit, trial.cmc.residual_limit]
     if trial.cmc.timestep_s is not None:
         spec.option.timestep = trial.cmc.timestep_s
 
@@ -302,10 +334,14 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         raise ModelError(f"{path}: does not compile: {str(exc).splitlines()[0]}") from None
 
     actuator_names = list(named(model).actuator_names)
-    addressable = [n for n in actuator_names if not n.startswith(RESERVE_PREFIX)]   # not this package's reserves
+    ours = (RESERVE_PREFIX, RESIDUAL_PREFIX)
+    addressable = [n for n in actuator_names if not n.startswith(ours)]   # not this package's reserves
     _check_names("actuator", "excitation_bounds", trial.excitation_bounds, addressable, source)
     reserve_ids = np.array([actuator_names.index(RESERVE_PREFIX + j) for j in reserve_joint], dtype=int)
-    muscle_ids = np.array([i for i in range(model.nu) if i not in set(reserve_ids)], dtype=int)
+    residual_ids = np.array([actuator_names.index(f"{RESIDUAL_PREFIX}{j}_{a}") for j in residual_joint
+                             for a in RESIDUAL_AXES], dtype=int)
+    added = set(reserve_ids) | set(residual_ids)
+    muscle_ids = np.array([i for i in range(model.nu) if i not in added], dtype=int)
     if muscle_ids.size == 0:
         raise ModelError(f"{source}: field 'model': {path.name} has no actuator for the CMC to drive (muscles, "
                          "motors or exotendons); only the reserves this package adds")
@@ -324,4 +360,5 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         model=model, path=path, build_s=time.perf_counter() - start,
         joint_names=list(named(model).joint_names), actuator_names=actuator_names,
         muscle_ids=muscle_ids, exotendon_ids=exotendon_ids, reserve_ids=reserve_ids,
-        reserve_joint=reserve_joint, spring_tendon_ids=springs, misalignment_mm=misalignment, trial=trial)
+        reserve_joint=reserve_joint, spring_tendon_ids=springs, residual_ids=residual_ids,
+        residual_joint=residual_joint, misalignment_mm=misalignment, trial=trial)

@@ -1,6 +1,7 @@
 """Trajectory -> metrics (Agarwal et al. 2016, Eqs. 4-9) and device sizing. Pure NumPy.
 
-* Eq. 4 ``finger_angle_error_deg``: mean over finger joints of the RMS tracking error;
+* Eq. 4 ``primary_angle_error_deg``: mean over the primary tracked joints (the finger's) of the RMS
+  tracking error; ``finger_angle_error_deg`` the same value under the paper's name;
 * Eq. 5 ``exo_angle_metric_deg``: sqrt(mean over exo joints of var(theta_e));
 * Eq. 6 ``joint_reaction_N``: mean over finger joints of the RMS resultant joint reaction force;
 * Eq. 9 ``rms_deg_<joint>``: RMS tracking error per tracked joint; ``worst_joint_rms_deg`` the largest of
@@ -11,6 +12,10 @@
   ``mean_exotendon_force_N``, ``mean_{muscle,exotendon}_{active_force_N,excitation,activation}``, and
   ``peak_{muscle,exotendon}_force_N`` (the largest peak tension in the group);
 * ``reserve_ratio``: peak reserve torque / peak net actuator torque over the reserved joints;
+* a free-floating root (:func:`residual_metrics`): ``peak_residual_force_N``, ``rms_residual_force_N``,
+  ``peak_residual_moment_Nm``, ``residual_ratio`` = peak residual force / the root subtree's weight (Hicks
+  et al. 2015: under 0.05), and how far the root drifted from the pose it is held at (``root_drift_mm``,
+  ``root_drift_deg``);
 * device sizing per exotendon: peak tension, excursion, peak speed, peak power, positive work;
 * ``peak_spring_force_N_<k>``: peak |spring force| of k1-k4;
 * ``bound_active_frac_<act>``: fraction of time an excitation bound other than [0, 1] binds;
@@ -49,7 +54,8 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
         out[f"rms_deg_{j}"] = float(value)
     named = built.trial.aggregate_joints if built.trial is not None else None
     summarised = [traj.tracked.index(j) for j in (traj.primary if named is None else named)]
-    out["finger_angle_error_deg"] = float(np.mean(rms[summarised])) if summarised else float("nan")
+    out["primary_angle_error_deg"] = float(np.mean(rms[summarised])) if summarised else float("nan")
+    out["finger_angle_error_deg"] = out["primary_angle_error_deg"]      # Eq. 4's name, for the finger
     # the worst tracked joint: a mean over many joints (a hand's) can hide one that tracks badly
     out["worst_joint_rms_deg"] = float(np.max(rms[summarised])) if summarised else float("nan")
 
@@ -114,6 +120,9 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     for j, k in zip(built.reserve_joint, range(len(dofs))):
         out[f"peak_reserve_Nm_{j}"] = float(np.abs(reserve_torque[:, k]).max()) if traj.n else float("nan")
 
+    if built.residual_ids.size:
+        out.update(residual_metrics(built, traj))
+
     dt = np.diff(traj.time_s).mean() if traj.n > 1 else 0.0
     for i in built.exotendon_ids:
         name = names[i]
@@ -137,6 +146,28 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
     for name, tid in built.spring_tendon_ids.items():
         force = replayed["tendon_tension_N"][:, tid]
         out[f"peak_spring_force_N_{name}"] = float(np.abs(force).max()) if traj.n else float("nan")
+    return out
+
+
+def residual_metrics(built: BuiltModel, traj: Trajectory) -> dict[str, float]:
+    """What the residuals on the free roots did (six per root: world forces, body moments), summed over
+    the roots, and how far the roots drifted; the ratio is over the roots' subtree weight."""
+    m = built.model
+    ids = built.residual_ids.reshape(-1, 6)
+    gear = np.abs(m.actuator_gear[ids]).max(axis=2)                     # roots x 6
+    values = traj.actuator_force[:, ids] * gear                         # samples x roots x 6
+    force = np.linalg.norm(values[..., :3].sum(axis=1), axis=-1)
+    moment = np.linalg.norm(values[..., 3:].sum(axis=1), axis=-1)
+    weight = sum(m.body_subtreemass[m.jnt_bodyid[m.joint(j).id]] for j in built.residual_joint) * np.linalg.norm(
+        m.opt.gravity)
+    out = {"peak_residual_force_N": float(force.max()) if traj.n else float("nan"),
+           "rms_residual_force_N": float(_rms(force)) if traj.n else float("nan"),
+           "peak_residual_moment_Nm": float(moment.max()) if traj.n else float("nan"),
+           "residual_ratio": float(force.max() / weight) if traj.n and weight > 0 else float("nan")}
+    drift = traj.extras.get("root_drift")
+    if drift is not None and len(drift):
+        out["root_drift_mm"] = float(1000 * drift[:, 0].max())
+        out["root_drift_deg"] = float(np.rad2deg(drift[:, 1].max()))
     return out
 
 
@@ -189,14 +220,17 @@ def average_change(impaired: dict[str, float], healthy: dict[str, float], prefix
 
 
 def effort_metrics(built: BuiltModel, traj: Trajectory, replayed: dict) -> dict[str, float]:
-    """Device effort (exotendon work, peak power, mean total tension) and the patient's (mean excitation
-    of the muscles that are not the device's)."""
+    """Device effort (exotendon work, peak power, mean total tension; only where the model has a device)
+    and the patient's (mean excitation of the muscles that are not the device's)."""
     exo = built.exotendon_ids
     patient = np.array([i for i in built.muscle_ids if i not in set(exo)], dtype=int)
     pulling = exo[~built.torque_actuated[exo]]
-    return effort(traj.time_s, device_power(built, traj, replayed, exo),
-                  np.maximum(built.output(traj.actuator_force, pulling), 0.0),
-                  traj.ctrl[:, patient] if patient.size else np.zeros((traj.n, 1)))
+    out = effort(traj.time_s, device_power(built, traj, replayed, exo),
+                 np.maximum(built.output(traj.actuator_force, pulling), 0.0),
+                 traj.ctrl[:, patient] if patient.size else np.zeros((traj.n, 1)))
+    if not exo.size:                  # no device: its work and tension are not 0, they are not defined
+        out = {k: v for k, v in out.items() if not k.startswith("device_")}
+    return out
 
 
 def device_power(built: BuiltModel, traj: Trajectory, replayed: dict, ids: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.control import CONTROLLERS
 from fingerexo_cli.errors import FingerexoError, SpecError
-from fingerexo_cli.model.build import BuiltModel, build_model
+from fingerexo_cli.model.build import RESIDUAL_PREFIX, BuiltModel, build_model
 from fingerexo_cli.model.plausibility import plausibility_metrics
 from fingerexo_cli.names import TrialStatus
 from fingerexo_cli.sim.cmc.loop import Trajectory, run_cmc
@@ -29,6 +29,7 @@ class TrialResult:
     metrics: dict[str, float | str]
     series: dict[str, np.ndarray] = field(default_factory=dict)
     attrs: dict[str, list[str]] = field(default_factory=dict)
+    spec: TrialSpec | None = None            # the spec as run: its defaults fitted to the model
 
 
 def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
@@ -57,23 +58,32 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
         metrics.update(plausibility_metrics(built.model))
     metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s),
                    qp_suboptimal_steps=int(traj.extras.get("qp_suboptimal_steps", 0)))
-    metrics.update(honest_status(metrics, spec.cmc.max_reserve_ratio))
-    result = TrialResult(metrics=metrics)
+    metrics.update(honest_status(metrics, spec.cmc.max_reserve_ratio, spec.cmc.max_residual_ratio))
+    result = TrialResult(metrics=metrics, spec=spec)
     if want_series:
         result.series, result.attrs = trial_series(built, traj, replayed, joints)
     return result
 
 
-def honest_status(metrics: dict, max_reserve_ratio: float) -> dict:
+def honest_status(metrics: dict, max_reserve_ratio: float, max_residual_ratio: float = float("inf")) -> dict:
     """A trial that tracked only because its reserves did the work is ``reserve_limited``, not ``ok``: the
     reserve ratio (Eq.-3 reserves' peak torque over the peak net actuator torque at the reserved joints)
-    above ``max_reserve_ratio``."""
-    ratio = metrics.get("reserve_ratio", float("nan"))
-    if metrics.get("status") != TrialStatus.OK or not ratio > max_reserve_ratio:
+    above ``max_reserve_ratio``. One whose free root the residuals held with more than
+    ``max_residual_ratio`` of its weight is ``residual_limited`` (the model's dynamics, or a missing
+    external load such as the ground, disagree with the motion)."""
+    if metrics.get("status") != TrialStatus.OK:
         return {}
-    return {"status": str(TrialStatus.RESERVE_LIMITED),
-            "reason": f"the reserves carry {100 * ratio:.0f} % of the peak net joint torque (more than "
-                      f"cmc.max_reserve_ratio = {max_reserve_ratio:g}): the actuators alone do not track"}
+    ratio = metrics.get("reserve_ratio", float("nan"))
+    if ratio > max_reserve_ratio:
+        return {"status": str(TrialStatus.RESERVE_LIMITED),
+                "reason": f"the reserves carry {100 * ratio:.0f} % of the peak net joint torque (more than "
+                          f"cmc.max_reserve_ratio = {max_reserve_ratio:g}): the actuators alone do not track"}
+    residual = metrics.get("residual_ratio", float("nan"))
+    if residual > max_residual_ratio:
+        return {"status": str(TrialStatus.RESIDUAL_LIMITED),
+                "reason": f"the residuals on the free root peak at {100 * residual:.0f} % of its weight (more than "
+                          f"cmc.max_residual_ratio = {max_residual_ratio:g}): the root is held, not balanced"}
+    return {}
 
 
 def make_device(spec: TrialSpec):
@@ -106,9 +116,9 @@ def fiber_length_m(m: mujoco.MjModel, ids: np.ndarray, actuator_length_m: np.nda
 
 
 def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: list[str]):
-    """Time series for HDF5: time; q and q_ref per tracked joint; excitation, activation, force per
-    actuator; reserve torques; the range stops' torque per tracked joint; joint reaction forces; spring
-    forces."""
+    """Time series for HDF5: time; q and q_ref per tracked joint; every hinge and slide joint's angle;
+    excitation, activation, force per actuator; reserve torques; a free root's residual forces and
+    moments; the range stops' torque per tracked joint; joint reaction forces; spring forces."""
     m = built.model
     muscles = built.muscle_ids
     names = [built.actuator_names[i] for i in muscles]
@@ -129,6 +139,18 @@ def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: li
              "force_N": [built.actuator_names[i] for i in pulling_ids],
              "active_force_N": [built.actuator_names[i] for i in pulling_ids],
              "reserve_torque_Nm": built.reserve_joint, "limit_torque_Nm": traj.tracked}
+    one_angle = np.flatnonzero(m.jnt_type >= int(mujoco.mjtJoint.mjJNT_SLIDE))   # hinges and slides
+    if one_angle.size:                        # every joint's angle, tracked or not (a hand's free fingers)
+        series["joint_angle_rad"] = traj.qpos[:, m.jnt_qposadr[one_angle]]
+        attrs["joint_angle_rad"] = [m.joint(int(j)).name for j in one_angle]
+    if built.residual_ids.size:               # the free roots' residuals: world forces, body moments
+        ids = built.residual_ids.reshape(-1, 6)
+        values = traj.actuator_force[:, ids] * np.abs(m.actuator_gear[ids]).max(axis=2)
+        labels = [built.actuator_names[i][len(RESIDUAL_PREFIX):] for i in built.residual_ids]
+        series["residual_force_N"] = values[..., :3].reshape(traj.n, -1)
+        series["residual_moment_Nm"] = values[..., 3:].reshape(traj.n, -1)
+        attrs["residual_force_N"] = [x for k, x in enumerate(labels) if k % 6 < 3]
+        attrs["residual_moment_Nm"] = [x for k, x in enumerate(labels) if k % 6 >= 3]
     if turning_ids.size:                      # joint actuators (motors): torque, N m
         series["torque_Nm"] = built.output(traj.actuator_force, turning_ids)
         attrs["torque_Nm"] = [built.actuator_names[i] for i in turning_ids]
@@ -140,6 +162,9 @@ def trial_series(built: BuiltModel, traj: Trajectory, replayed: dict, joints: li
     if "final_qpos" in traj.extras:           # the state at the trial's end (t_end_s), one row
         series["final_time_s"] = np.array([traj.t_end_s])
         series["final_q_rad"] = traj.extras["final_qpos"][traj.tracked_qpos][None, :]
+        if one_angle.size:
+            series["final_joint_angle_rad"] = traj.extras["final_qpos"][m.jnt_qposadr[one_angle]][None, :]
+            attrs["final_joint_angle_rad"] = attrs["joint_angle_rad"]
         series["final_activation"] = np.asarray(traj.extras["final_activation"])[None, :]
         attrs["final_q_rad"], attrs["final_activation"] = traj.tracked, names
         if fibres.size:

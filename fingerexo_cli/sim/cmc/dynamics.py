@@ -30,8 +30,20 @@ tendons: ~27 us of a column's ~40 us, 23 columns). On MyoSuite's hand, tracking 
 moved joints' columns instead of all 23 changes no joint's RMS error by more than 0.01 deg
 (benchmarks/bench_cmc.py); the finger's joints all move.
 
-Constraint forces (joint limits) are held at their value from the last simulation step
-(``qfrc_constraint``): a finger resting on a limit is held by it, not by its muscles.
+Constraint forces (joint limits, contacts) are held at their value from the last simulation step
+(``qfrc_constraint``): a finger resting on a limit is held by it, not by its muscles. Equality
+constraints (joints coupled by ``<equality joint>``, closed loops by ``connect`` / ``weld``) are part of
+the map instead: held at the last step's force, a coupling would carry yesterday's share of a joint's
+torque and the tracked joint behind it would drift. With J the equality rows' Jacobian (``efc_J``) and
+a_ref their reference acceleration (``efc_aref``: MuJoCo's own stabilisation of the constraint), the
+accelerations satisfy the constraints as hard ones,
+
+    A qacc = f(x) + J^T dlambda,   J qacc = a_ref,   A = M - T D - T^2 K,
+
+dlambda being the change of the constraint force from the last step's (which ``qfrc_constraint``
+holds), so qacc = A^-1 f - A^-1 J^T (J A^-1 J^T)^-1 (J A^-1 f - a_ref): affine in x as before. The
+constant part uses MuJoCo's soft form, (J A^-1 J^T + R) with R = ``efc_R``, so that the coupling's own
+compliance and stabilisation are those the simulation applies; the actuators' columns the exact one.
 
 Activation dynamics (MuJoCo ``muscle``: tau = tau_act (0.5 + 1.5 a) rising, tau_deact / (0.5 + 1.5 a)
 falling; ``filter``: tau = dynprm[0]) are inverted over one control interval of N Euler steps of dt,
@@ -97,6 +109,8 @@ class Linearizer:
         self._qacc0 = np.zeros((1, model.nv))
         self._act_saved = np.zeros(model.na)
         self._ctrl_saved = np.zeros(model.nu)
+        self._eq_jac = np.zeros((0, model.nv))
+        self._eq_force = np.zeros(0)
 
     def linearize(self, data: mujoco.MjData, columns: np.ndarray | None = None) -> None:
         """The map at ``data``'s state; ``columns``: the dofs whose K columns are taken this time (default
@@ -151,16 +165,70 @@ class Linearizer:
             b = self._solve_rhs
             b[:, :-1] = self._rhs.T
             b[:, -1] = self._frc[0]
+            n_eq = self._equality_rows(data)
+            if n_eq:
+                b = np.hstack([b, self._eq_jac.T])
             _, _, solved, info = _dgesv(lhs, b, overwrite_a=True)
             if info != 0:
                 raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K")
-            self.qacc_per_unit[:] = solved[:, :-1].T
-            self.qacc0[:] = solved[:, -1]
+            self.qacc_per_unit[:] = solved[:, :m.nu].T
+            self.qacc0[:] = solved[:, m.nu]
+            if n_eq:
+                self._project(data, solved[:, m.nu + 1:])
         else:
             mujoco.mj_solveM(m, data, self.qacc_per_unit, self._rhs)
             mujoco.mj_solveM(m, data, self._qacc0, self._frc)
             self.qacc0[:] = self._qacc0[0]
+            if self._equality_rows(data):
+                y = np.zeros((len(self._eq_jac), m.nv))
+                mujoco.mj_solveM(m, data, y, self._eq_jac)
+                self._project(data, y.T)
 
+    def _equality_rows(self, data: mujoco.MjData) -> int:
+        """The active equality constraints' Jacobian rows into ``_eq_jac`` (MuJoCo puts them first in
+        the constraint arrays, ``ne`` of them); their number."""
+        n_eq = int(data.ne)
+        if n_eq == 0:
+            return 0
+        m = self.model
+        if self._eq_jac.shape[0] != n_eq:
+            self._eq_jac = np.zeros((n_eq, m.nv))
+        if mujoco.mj_isSparse(m):
+            full = np.zeros((int(data.nefc), m.nv))
+            mujoco.mju_sparse2dense(full, data.efc_J, data.efc_J_rownnz, data.efc_J_rowadr, data.efc_J_colind)
+            self._eq_jac[:] = full[:n_eq]
+        else:
+            self._eq_jac[:] = data.efc_J.reshape(-1, m.nv)[:n_eq]
+        return n_eq
+
+    def _project(self, data: mujoco.MjData, y: np.ndarray) -> None:
+        """Make the map satisfy the equality constraints (module docstring): ``y`` = A^-1 J^T (nv x ne).
+        The constraint force is solved for, not held: the last step's (``note_equality_force``, which
+        ``qfrc_constraint`` holds) is taken out of the constant part first."""
+        jac = self._eq_jac
+        n_eq = len(jac)
+        held = self._eq_force if len(self._eq_force) == n_eq else np.zeros(n_eq)
+        self.qacc0 -= y @ held
+        schur = jac @ y                                                   # J A^-1 J^T
+        # lstsq: redundant constraints (two welds closing one loop) can make it singular
+        per_unit = -np.linalg.lstsq(schur, jac @ self.qacc_per_unit.T, rcond=None)[0]        # ne x nu
+        # MuJoCo's equalities are soft: the force it will apply is (J A^-1 J^T + R)^-1 (a_ref - J qacc_free),
+        # R its regulariser (efc_R): the constant part follows the constraint's own compliance and
+        # stabilisation. Through an actuator's column it acts as the exact, workless coupling it stands
+        # for (OpenSim's CoordinateCouplerConstraint): with R there too, a QP whose other costs are high
+        # (a root's residuals) would push against the coupling, bending it by degrees, to save them.
+        soft = schur + np.diag(data.efc_R[:n_eq])
+        constant = np.linalg.lstsq(soft, data.efc_aref[:n_eq] - jac @ self.qacc0, rcond=None)[0]
+        self.qacc_per_unit += (y @ per_unit).T
+        self.qacc0 += y @ constant
+
+    def note_equality_force(self, data: mujoco.MjData) -> None:
+        """Remember the equality constraints' force of ``data``'s last constraint solve (call right after
+        ``mj_step2`` or ``mj_forward``, while the constraint arrays are that solve's): ``qfrc_constraint``
+        still holds it at the next linearisation, which solves for it instead."""
+        n_eq = int(data.ne)
+        if n_eq or len(self._eq_force):
+            self._eq_force = data.efc_force[:n_eq].copy()
 
     def _smooth_force(self, scratch: mujoco.MjData, out: np.ndarray, m: mujoco.MjModel | None = None) -> np.ndarray:
         m = self.model if m is None else m

@@ -116,6 +116,23 @@ class Problem:
     r_hi: np.ndarray
     cost: np.ndarray
     var_scale: np.ndarray           # column -> actuator control
+    root_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # free roots' dofs (6 each)
+    root_qpos: np.ndarray = field(default_factory=lambda: np.zeros(0))   # the pose they are held at (qpos0)
+    root_qadr: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # its qpos addresses
+    root_weight: float = 0.0
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The dofs of the QP's rows: the tracked joints', then the free roots'."""
+        return np.concatenate([self.dofs, self.root_dofs])
+
+    @property
+    def row_weights(self) -> np.ndarray:
+        return np.concatenate([self.weights, np.full(len(self.root_dofs), self.root_weight)])
+
+    @property
+    def row_hard(self) -> np.ndarray:
+        return np.concatenate([self.primary_mask, np.ones(len(self.root_dofs), dtype=bool)])
 
     @property
     def x_ids(self) -> np.ndarray:
@@ -142,17 +159,47 @@ def make_problem(built: BuiltModel, cmc: CMCSettings, reference: Reference,
     if missing:
         raise SpecError(f"cmc.weights: joints {missing} have no reference trajectory")
     weights = np.array([cmc.weights[j] for j in tracked])
-    muscles, reserves = built.muscle_ids, built.reserve_ids
+    muscles = built.muscle_ids
+    reserves = np.concatenate([built.reserve_ids, built.residual_ids]).astype(int)
     u_lo, u_hi = excitation_limits(built, excitation_bounds or {})
-    r_gear = m.actuator_gear[reserves, 0]
+    r_gear = np.abs(m.actuator_gear[reserves]).max(axis=1)    # a residual's gear is one axis of six
+    roots = [m.joint(j).id for j in built.residual_joint]
+    root_dofs = np.array([m.jnt_dofadr[j] + k for j in roots for k in range(6)], dtype=int)
+    root_qadr = np.array([m.jnt_qposadr[j] + k for j in roots for k in range(7)], dtype=int)
+    primary = weights >= cmc.primary_weight
     return Problem(
         tracked=tracked, ref_index=np.array([reference.joints.index(j) for j in tracked]),
         dofs=np.array([built.joint_dof(j) for j in tracked]), qadr=np.array([built.joint_qpos(j) for j in tracked]),
-        weights=weights, primary_mask=weights >= cmc.primary_weight, muscles=muscles, reserves=reserves,
+        weights=weights, primary_mask=primary, muscles=muscles, reserves=reserves,
         u_lo=u_lo, u_hi=u_hi, r_gear=r_gear, r_lo=m.actuator_ctrlrange[reserves, 0] * r_gear,
         r_hi=m.actuator_ctrlrange[reserves, 1] * r_gear,
         cost=np.concatenate([np.ones(len(muscles)), 1.0 / r_gear**2]),
-        var_scale=np.concatenate([np.ones(len(muscles)), 1.0 / r_gear]))
+        var_scale=np.concatenate([np.ones(len(muscles)), 1.0 / r_gear]),
+        root_dofs=root_dofs, root_qpos=m.qpos0[root_qadr].copy(), root_qadr=root_qadr,
+        root_weight=float(weights[primary].max()) if primary.any() else DEFAULT_ROOT_WEIGHT)
+
+
+DEFAULT_ROOT_WEIGHT = 1000.0     # a free root's rows where no joint is primary: the finger joints' weight
+
+
+class RootError:
+    """A free root's pose error in its dofs' space (MuJoCo's free-joint velocity: world translation,
+    body-frame rotation), from the pose it is held at: e = q_held (-) q, by ``mj_differentiatePos``."""
+
+    def __init__(self, m: mujoco.MjModel, problem: Problem):
+        self.m, self.problem = m, problem
+        self._target = np.zeros(m.nq)
+        self._diff = np.zeros(m.nv)
+        self.any = len(problem.root_dofs) > 0
+
+    def __call__(self, data: mujoco.MjData) -> np.ndarray:
+        p = self.problem
+        if not self.any:
+            return self._diff[:0]
+        self._target[:] = data.qpos
+        self._target[p.root_qadr] = p.root_qpos
+        mujoco.mj_differentiatePos(self.m, self._diff, 1.0, data.qpos, self._target)
+        return self._diff[p.root_dofs]
 
 
 def new_trajectory(m: mujoco.MjModel, problem: Problem, n_steps: int, interval_s: float) -> Trajectory:
@@ -215,11 +262,14 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     any_held = bool(held.any())
     lin = Linearizer(m, horizon_s=interval, stiffness_dofs=dofs, frequent_dofs=dofs[~held])
     dyn = ActivationDynamics(m, muscles, interval)
-    qp = make_qp(cmc.solver, len(problem.x_ids), len(problem.tracked), fast=(cmc.target == "fast"),
-                 hard=problem.primary_mask)
+    rows, row_weights, n_tracked = problem.rows, problem.row_weights, len(dofs)
+    root_error, root_dofs = RootError(m, problem), problem.root_dofs
+    qp = make_qp(cmc.solver, len(problem.x_ids), len(rows), fast=(cmc.target == "fast"), hard=problem.row_hard)
+    root_drift = np.zeros((n_steps, 2)) if root_error.any else None      # m, rad
     bound_limits = problem.bound_limits
 
     set_initial_state(built, data, reference)
+    lin.note_equality_force(data)
     hook = device_hook(built, data, device, reference, interval)
     if cmc.initial_equilibrium:
         initial_activations(m, data, lin, qp, dyn, problem, reference, hook.start(data, lin))
@@ -227,7 +277,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         hook.start(data, lin)
     hook.command(data)
 
-    gain_index = np.ix_(problem.x_ids, dofs)
+    gain_index = np.ix_(problem.x_ids, rows)
     clock = time.perf_counter
     t_mujoco = t_qp = t_lin = 0.0
     n_suboptimal = 0
@@ -248,13 +298,17 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         lin.linearize(data, dofs[~held | (np.abs(data.qpos[qadr] - ref_q[k]) > held_error_rad)] if any_held else None)
         t_lin += clock() - t0
         qdd_des = ref_qdd[k] + cmc.kv * (ref_qd[k] - data.qvel[dofs]) + cmc.kp * (ref_q[k] - data.qpos[qadr])
+        if root_drift is not None:            # a free root is held at its initial pose by its residuals
+            e = root_error(data)
+            root_drift[k] = np.linalg.norm(e[0:3]), np.linalg.norm(e[3:6])
+            qdd_des = np.concatenate([qdd_des, cmc.kp * e - cmc.kv * data.qvel[root_dofs]])
         gain = lin.qacc_per_unit[gain_index].T * problem.var_scale
-        rhs = qdd_des - lin.qacc0[dofs]
+        rhs = qdd_des - lin.qacc0[rows]
         a0 = dyn.current(data)
         a_lo, a_hi = dyn.reachable(a0, problem.u_lo, problem.u_hi)
         hook.pin(a_lo, a_hi, dyn, a0)       # a device is a known input: the QP solves the muscles' share
         t0 = clock()
-        result = qp.solve(gain, rhs, *problem.bounds(a_lo, a_hi), problem.weights, problem.cost)
+        result = qp.solve(gain, rhs, *problem.bounds(a_lo, a_hi), row_weights, problem.cost)
         t_qp += clock() - t0
         if not result.ok:
             traj.status, traj.reason = "infeasible", f"QP {result.status} at t = {traj.time_s[k]:.3f} s"
@@ -264,7 +318,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         hook.command(data)                  # the exotendons follow the device, not the QP
         u = data.ctrl[muscles]
         data.ctrl[reserves] = result.x[n_mus:] / problem.r_gear
-        traj.qacc_error[k] = result.error
+        traj.qacc_error[k] = result.error[:n_tracked]
         traj.bound_active[k, muscles] = bound_limits & ((u >= problem.u_hi - 1e-9) & (problem.u_hi < 1.0)
                                                         | (u <= problem.u_lo + 1e-9) & (problem.u_lo > 0.0))
 
@@ -282,6 +336,7 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
             mujoco.mj_step1(m, data)
             hook.before_substep(data, lin)
             mujoco.mj_step2(m, data)
+        lin.note_equality_force(data)
         t_mujoco += clock() - t0
         k_done = k + 1
     traj.wall_s = clock() - start
@@ -300,6 +355,8 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
     traj.extras["final_qpos"], traj.extras["final_qvel"] = data.qpos.copy(), data.qvel.copy()
     traj.extras["final_activation"] = dyn.current(data)
     traj.extras["final_actuator_length"] = data.actuator_length.copy()
+    if root_drift is not None:
+        traj.extras["root_drift"] = root_drift[:k_done if traj.status != "ok" else n_steps]
     return traj
 
 
@@ -312,14 +369,16 @@ def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer,
     if pinned is not None:
         columns, activations = pinned
         u_lo[columns] = u_hi[columns] = activations
-    x_ids, dofs, var_scale, n_mus = problem.x_ids, problem.dofs, problem.var_scale, len(problem.muscles)
+    x_ids, rows, var_scale, n_mus = problem.x_ids, problem.rows, problem.var_scale, len(problem.muscles)
     _, _, qdd0 = reference.evaluate(0.0)
+    target = np.concatenate([qdd0[problem.ref_index], np.zeros(len(problem.root_dofs))])
     for _ in range(3):
         mujoco.mj_forward(m, data)
+        lin.note_equality_force(data)
         lin.linearize(data)
-        gain = lin.qacc_per_unit[x_ids][:, dofs].T * var_scale
-        rhs = qdd0[problem.ref_index] - lin.qacc0[dofs]
-        result = qp.solve(gain, rhs, *problem.bounds(u_lo, u_hi), problem.weights, problem.cost)
+        gain = lin.qacc_per_unit[x_ids][:, rows].T * var_scale
+        rhs = target - lin.qacc0[rows]
+        result = qp.solve(gain, rhs, *problem.bounds(u_lo, u_hi), problem.row_weights, problem.cost)
         if not result.ok:
             return
         has_state = dyn.has_state
@@ -327,6 +386,7 @@ def initial_activations(m: mujoco.MjModel, data: mujoco.MjData, lin: Linearizer,
         data.ctrl[problem.muscles] = result.x[:n_mus]
         data.ctrl[x_ids[n_mus:]] = result.x[n_mus:] * var_scale[n_mus:]
     mujoco.mj_forward(m, data)
+    lin.note_equality_force(data)
 
 
 _LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
