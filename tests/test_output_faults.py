@@ -106,3 +106,37 @@ def test_permission_denied_is_one_line_and_nothing_is_left(command, stored, tmp_
         parent.chmod(0o700)
     assert str(parent) in line and "Permission denied" in line, line
     assert not [p for p in parent.rglob("*") if p.is_file()], "nothing may be left half-written"
+
+
+def test_a_second_diagnose_that_fills_the_disk_leaves_the_earlier_result_byte_for_byte(stored, tmp_path, monkeypatch):
+    out = tmp_path / "diagnosis"
+    result = runner.invoke(app, ["diagnose", "--measured", str(stored / "measured.csv"), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and not p.name.startswith(".fingerexo")}
+    assert {"model_augmented.xml", "model_augmented.yaml", "report.json"} <= set(before)
+    other = tmp_path / "other.csv"                 # another trial: the second run writes other bytes
+    result = runner.invoke(app, ["synth", "--out", str(other), "--duration-s", "1", "--effect", "coulomb_friction",
+                                 "--location", "mcp", "--param", "f_Nm=0.02"])
+    assert result.exit_code == 0, result.output
+
+    import fingerexo_cli.workflows.diagnose.run as diagnose_run
+
+    written = {}
+    real_write_augmented = diagnose_run.write_augmented
+
+    def write_augmented(*args):
+        paths = real_write_augmented(*args)
+        written.update({p.name: p.read_bytes() for p in paths})
+        return paths
+
+    def full_disk(path, text):                 # the report is written after the augmented model
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(diagnose_run, "write_augmented", write_augmented)
+    monkeypatch.setattr(diagnose_run, "write_text", full_disk)
+    line = _one_line(runner.invoke(app, ["diagnose", "--measured", str(other), "--out", str(out)]))
+    assert "No space left on device" in line and str(out / "report.json") in line, line
+    assert written["model_augmented.yaml"] != before["model_augmented.yaml"], "the second run wrote the same model"
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and not p.name.startswith(".fingerexo")}
+    assert after == before
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name or ".previous-" in p.name]

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from fingerexo_cli.batch.plan import check_trial_against_model, load_trial
 from fingerexo_cli.io.opensim import write_trial_sto
-from fingerexo_cli.io.store import claimed_folder, write_manifest, write_series, write_table
+from fingerexo_cli.io.store import committed_folder, write_manifest, write_series, write_table
 from fingerexo_cli.sim.trial import run_trial
 
 
@@ -15,12 +15,12 @@ def run_trial_to_folder(config: Path, overrides: list[str], out: Path, sto: bool
     also OpenSim storage files states.sto, controls.sto and actuator_forces.sto."""
     spec = load_trial(config, overrides)
     check_trial_against_model(spec, str(config))          # every input error before the folder is touched
-    with claimed_folder(out, "run") as out:
+    with committed_folder(out, "run") as out:
         result = run_trial(spec, source=str(config))
         write_table(out / "metrics.parquet", [result.metrics])
         write_series(out / "series.h5", {"": (result.series, result.attrs)})
         if sto:
             write_trial_sto(out, result.series, result.attrs, spec.model, spec.cmc.reserve_torque_Nm)
-        write_manifest(out / "manifest.json", spec.model_dump(mode="json"),
+        write_manifest(out / "manifest.json", result.spec.model_dump(mode="json"),
                        {"config": str(config), "overrides": list(overrides)})
     return result.metrics

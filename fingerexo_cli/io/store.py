@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -25,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from fingerexo_cli.errors import OutputError
+from fingerexo_cli.io.model_files import model_sha256
 
 LOCK_FILE = ".fingerexo.lock"
 HOLDER_FILE = ".fingerexo.lock.json"
@@ -99,6 +101,72 @@ def claimed_folder(out: Path | str, command: str):
         with contextlib.suppress(OSError):
             holder.unlink()
         lock.release()
+
+
+STAGING = ".staging-"
+PREVIOUS = ".previous-"
+_STAGED: dict[Path, Path] = {}          # staging folder -> the folder it is committed to
+
+
+@contextlib.contextmanager
+def committed_folder(out: Path | str, command: str):
+    """:func:`claimed_folder`, committed whole: the run writes into a fresh sibling (``.NAME.staging-PID``)
+    that replaces the folder's contents only once everything is written (renames, which need no disk
+    space). A run that fails, or is interrupted, leaves the earlier result as it was, byte for byte, or
+    no result; never a mix of two runs. Paths written inside refer to the sibling: :func:`final_path`
+    gives their committed place (a relative path between two files inside is the same in both)."""
+    with claimed_folder(out, command) as real:
+        for stale in real.parent.glob(f".{real.name}{STAGING}*"):     # a killed run's (we hold the lock)
+            shutil.rmtree(stale, ignore_errors=True)
+        staging = real.parent / f".{real.name}{STAGING}{os.getpid()}"
+        staging.mkdir()
+        _STAGED[staging] = real
+        try:
+            try:
+                yield staging
+            except OSError as exc:        # named where the user will look for it, not the staging folder
+                if exc.errno not in DISK_ERRNOS:
+                    raise
+                where = final_path(exc.filename) if exc.filename else real
+                raise OutputError(f"{where}: cannot write: {exc.strerror or exc}; the earlier result in "
+                                  f"{real} is as it was") from None
+            _swap_in(staging, real)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def _swap_in(staging: Path, real: Path) -> None:
+    """Replace ``real``'s contents (its lock aside) with ``staging``'s: the old entries move to a sibling,
+    the new ones in, then the old ones are deleted; a failure while moving in puts the old ones back."""
+    previous = real.parent / f".{real.name}{PREVIOUS}{os.getpid()}"
+    shutil.rmtree(previous, ignore_errors=True)
+    previous.mkdir()
+    kept = {LOCK_FILE, HOLDER_FILE}
+    old = [e for e in real.iterdir() if e.name not in kept]
+    for entry in old:
+        entry.rename(previous / entry.name)
+    moved = []
+    try:
+        for entry in staging.iterdir():
+            entry.rename(real / entry.name)
+            moved.append(real / entry.name)
+    except OSError:
+        for entry in moved:
+            entry.rename(staging / entry.name)
+        for entry in old:
+            (previous / entry.name).rename(entry)
+        previous.rmdir()
+        raise
+    shutil.rmtree(previous, ignore_errors=True)
+
+
+def final_path(path: Path | str) -> Path:
+    """Where ``path`` (written inside a :func:`committed_folder`) lies once the folder is committed."""
+    path = Path(path)
+    for staging, real in _STAGED.items():
+        if path == staging or staging in path.parents:
+            return real / path.relative_to(staging)
+    return path
 
 
 def _holder(out: Path) -> str:
@@ -204,7 +272,9 @@ LABEL_DIMENSIONS = {"q_rad": "joint", "q_ref_rad": "joint", "final_q_rad": "join
                     "excitation": "actuator", "activation": "actuator", "final_activation": "actuator",
                     "force_N": "tendon_actuator", "active_force_N": "tendon_actuator",
                     "fiber_length_m": "muscle", "final_fiber_length_m": "muscle", "torque_Nm": "joint_actuator",
-                    "reserve_torque_Nm": "reserve_joint", "joint_reaction_N": "reaction_joint", "spring_force_N": "spring"}
+                    "reserve_torque_Nm": "reserve_joint", "joint_reaction_N": "reaction_joint", "spring_force_N": "spring",
+                    "joint_angle_rad": "model_joint", "final_joint_angle_rad": "model_joint",
+                    "residual_force_N": "residual_force", "residual_moment_Nm": "residual_moment"}
 AXES = ("x", "y", "z")
 
 
@@ -249,12 +319,15 @@ def file_sha256(path: Path | str) -> str:
 
 def write_manifest(path: Path, spec: dict, extra: dict | None = None) -> None:
     """The run's resolved spec, package versions, git revision, ``extra``, and the SHA-256 of the model
-    file it ran (the spec's ``model``, or its base trial's)."""
+    it ran (the spec's ``model``, or its base trial's), over every file it includes
+    (:mod:`fingerexo_cli.io.model_files`; listed in ``model_files`` where there are several)."""
     body = {"spec": spec, "versions": package_versions(), "git_revision": git_revision()}
     body.update(extra or {})
     model = spec.get("model") or (body.get("base_trial") or {}).get("model")
     if isinstance(model, str) and Path(model).is_file():
-        body["model_sha256"] = file_sha256(model)
+        body["model_sha256"], files = model_sha256(model)
+        if len(files) > 1:
+            body["model_files"] = files
     write_text(path, json.dumps(body, indent=2, default=str))
 
 

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from fingerexo_cli.errors import DataError, SpecError  # noqa: E402
-from fingerexo_cli.io.store import claimed_folder, save_figure  # noqa: E402
+from fingerexo_cli.io.store import committed_folder, final_path, save_figure  # noqa: E402
 
 RESULT_COLUMNS = ("status", "objective")     # the first result column of a sweep's / an optimiser's table
 DEFAULT_TOP = 10
@@ -277,7 +277,7 @@ def plot_results(folder: Path, cases: list[str] | None = None, out: Path | None 
     missing = [m for m in metrics if m not in table.columns]
     if missing:
         raise SpecError(f"plot: --metric {missing[0]!r} is not a column of {folder / 'metrics.parquet'}")
-    with claimed_folder(out, "plot") as out:
+    with committed_folder(out, "plot") as out:
         written = []
         paper = x is None and {"k1", "k2", "k3", "k4"} <= set(table.columns) and {"k3", "k4"} <= set(swept)
         if paper and table["k1"].nunique() == 1 and table["k2"].nunique() == 1:
@@ -304,7 +304,7 @@ def plot_results(folder: Path, cases: list[str] | None = None, out: Path | None 
                     row = table[table["case_id"] == name].iloc[0]
                     label = name + ": " + ", ".join(f"{k} = {row[k]:g}" for k in swept if k in row)
                 written.append(time_series(groups[name], label, out / f"series_{name}.png", select, top))
-    return written
+    return [final_path(p) for p in written]
 
 
 def metric_curves(table: pd.DataFrame, metrics: list[str], x: str, out: Path) -> Path:

@@ -32,7 +32,7 @@ from fingerexo_cli.names import EXOTENDONS, FINGER_JOINTS, MUSCLES
 from fingerexo_cli.paths import EXPERIMENTS_DIR
 from fingerexo_cli.batch.plan import check_trial_against_model, read_trial_dict, trial_from_dict
 from fingerexo_cli.config.base import apply_overrides
-from fingerexo_cli.io.store import claimed_folder, write_manifest, write_series, write_table
+from fingerexo_cli.io.store import committed_folder, write_manifest, write_series, write_table
 from fingerexo_cli.sim.trial import run_trial
 
 @dataclass
@@ -150,7 +150,7 @@ def run_experiment(name_or_path: str | Path, out: Path | None = None,
     spec, trials, validated = plan_experiment(path, overrides)
     if out is None:
         return _run_variants(path, spec, trials, validated)
-    with claimed_folder(out, "experiment") as out:     # held for the run: a second writer is refused at once
+    with committed_folder(out, "experiment") as out:     # held for the run; committed whole at its end
         return _run_variants(path, spec, trials, validated, out)
 
 

@@ -47,7 +47,7 @@ from fingerexo_cli.batch.stop import StopOnSigint
 from fingerexo_cli.batch.worker import CaseOutcome
 from fingerexo_cli.config.base import load_yaml_as
 from fingerexo_cli.config.sensitivity import SensitivitySpec
-from fingerexo_cli.io.store import claimed_folder, write_csv, write_manifest, write_table
+from fingerexo_cli.io.store import committed_folder, final_path, write_csv, write_manifest, write_table
 
 METRICS_FILE = "metrics.parquet"
 INDICES_FILE = "indices.csv"
@@ -131,10 +131,8 @@ def run_sensitivity(config: Path | str, out_dir: Path | str, workers: int | None
     unique = {}
     for _, _, case_id, trial in points:
         unique.setdefault(case_id, trial)
-    with claimed_folder(out, "sensitivity") as out:
+    with committed_folder(out, "sensitivity") as out:
         log(f"{len(points)} Morris points ({spec.trajectories} trajectories x {width}), {len(unique)} distinct")
-        for name in (METRICS_FILE, INDICES_FILE):
-            (out / name).unlink(missing_ok=True)
         outcomes: dict[str, dict] = {}
         bar, bar_task = count_progress(len(unique), 0, progress)
 
@@ -170,9 +168,9 @@ def run_sensitivity(config: Path | str, out_dir: Path | str, workers: int | None
                        {"config": str(path), "base_trial": plan.base_trial, "n_points": len(points),
                         "n_evaluations": len(outcomes), "counts": counts, "interrupted": not finished,
                         "wall_s": wall_s, "settings": {"executor": executor, "workers": workers}})
-        return SensitivitySummary(out_dir=out, n_points=len(points), n_evaluations=len(outcomes), counts=counts,
+        return SensitivitySummary(out_dir=final_path(out), n_points=len(points), n_evaluations=len(outcomes), counts=counts,
                                   indices=indices, interrupted=not finished, wall_s=wall_s,
-                                  files=[out / METRICS_FILE, out / INDICES_FILE, out / MANIFEST_FILE])
+                                  files=[final_path(out / f) for f in (METRICS_FILE, INDICES_FILE, MANIFEST_FILE)])
 
 
 def ranking_table(summary: SensitivitySummary):

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from fingerexo_cli.errors import DataError  # noqa: E402
 from fingerexo_cli.io.measured import MeasuredTrial, read_measured  # noqa: E402
-from fingerexo_cli.io.store import claimed_folder, save_figure, write_text  # noqa: E402
+from fingerexo_cli.io.store import committed_folder, final_path, save_figure, write_text  # noqa: E402
 from fingerexo_cli.model.augment import listed_effects, write_augmented  # noqa: E402
 from fingerexo_cli.model.build import load_model  # noqa: E402
 from fingerexo_cli.model.effects import make_plan  # noqa: E402
@@ -59,7 +59,7 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
         raise DataError("diagnose: give at least one --measured FILE")
     fit = [read_measured(p, model, exotendons) for p in measured]
     held = [read_measured(p, model, exotendons) for p in holdout]
-    with claimed_folder(out_dir, "diagnose") as out_dir:
+    with committed_folder(out_dir, "diagnose") as out_dir:
         _, known = listed_effects(model)          # a model augmented before: its listed effects are part of it
         d: Diagnosis = diagnose(model, exotendons, fit, held, workers=workers, progress=progress, base=known)
         judged = held or fit
@@ -84,7 +84,7 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
             "steps": d.steps,
             "where": where(judged, nominal, d.outputs),
             "where_after": where(judged, augmented, d.outputs),
-            "model_augmented": [str(xml_path), str(yaml_path)],
+            "model_augmented": [str(final_path(xml_path)), str(final_path(yaml_path))],
             "measured": [str(p) for p in measured],
             "holdout": [str(p) for p in holdout],
             "timing_s": d.timing_s | {"total_with_io": time.perf_counter() - start},

@@ -37,7 +37,7 @@ from fingerexo_cli.workflows.fidelity.optimise import (PathProblem, Target, bloc
                                              make_parameters, path_elements, solve, write_back)
 from fingerexo_cli.workflows.fidelity.polyfit import PolyFit, fit_polynomial
 from fingerexo_cli.model.index import named
-from fingerexo_cli.io.store import claimed_folder, write_text
+from fingerexo_cli.io.store import committed_folder, final_path, write_text
 
 CHECK_SPAN_DEG = (0.0, 90.0)  # [ASSUMED] a blank-angle check is compared with the mean over 0-90 deg
 AT_BOUND_MM = 0.01          # a parameter within 0.01 mm of its bound is reported "at_bound" (the barrier stays inside)
@@ -63,11 +63,11 @@ def moment_arm_tables(model_path: Path, out: Path, joint: str | None = None,
     if step_deg <= 0:
         raise SpecError(f"--step {step_deg}: must be positive (degrees)")
     rows = sweep(model, [joint] if joint else None, step_deg, source=f"model:{Path(model_path).name}")
-    with claimed_folder(out, "moment-arms") as out:
+    with committed_folder(out, "moment-arms") as out:
         csv_path = write_text(out / "moment_arms.csv", rows_to_csv(rows))
         png_path = plots.plot_sweep(rows, out / "moment_arms.png",
                                     f"{Path(model_path).name}: moment arm = -dL/dq (one joint swept, others at 0)")
-    return [csv_path, png_path]
+    return [final_path(csv_path), final_path(png_path)]
 
 
 def model_finger_length_mm(model: mujoco.MjModel) -> float:
@@ -300,7 +300,7 @@ def fit_moment_arms(config_path: Path, out: Path) -> FitOutcome:
     config_path = Path(config_path)
     out = Path(out)
     cfg, model, actuators, points = check_fit(config_path)
-    with claimed_folder(out, "fit-moment-arms") as out:
+    with committed_folder(out, "fit-moment-arms") as out:
 
         # 1-2. data and their second-order fits (Table 1, Fig. 4)
         curves, checks = split_curves_and_checks(points)
@@ -344,7 +344,7 @@ def fit_moment_arms(config_path: Path, out: Path) -> FitOutcome:
                 p.name for p in params if b["muscle"] in p.used_by]})
             entry["joints"][b["joint"]] = {k: v for k, v in b.items() if k not in ("muscle", "joint")}
         report = {
-            "config": str(config_path), "model": str(cfg.model), "optimised_model": str(model_path),
+            "config": str(config_path), "model": str(cfg.model), "optimised_model": str(final_path(model_path)),
             "equation": "J(X) = sum_muscles sum_joints sum_angles (r_mod - r_exp)^2, -eps <= X - X0 <= eps (Eq. 2)",
             "settings": cfg.model_dump(mode="json"),
             "data_fits": [{"muscle": k[0], "joint": k[1], "sources": list(curves[k].sources), **f.summary()}
@@ -383,4 +383,5 @@ def fit_moment_arms(config_path: Path, out: Path) -> FitOutcome:
         files["report"] = write_text(out / "report.json", json.dumps(report, indent=2, default=str))
         summary = [{"muscle": b["muscle"], "joint": b["joint"], "rmse_before_mm": b["rmse_before_mm"],
                     "rmse_after_mm": b["rmse_after_mm"]} for b in blocks]
+        files = {key: final_path(value) for key, value in files.items()}
         return FitOutcome(summary, run_time, result.wall_s, result.nfev, files, report)

@@ -1,0 +1,61 @@
+"""A folder committed whole (``committed_folder``): a failed run leaves the earlier result byte for byte,
+a finished one replaces it entirely, and paths written inside map to their committed place."""
+
+from __future__ import annotations
+
+import errno
+
+import pytest
+
+from fingerexo_cli.errors import OutputError
+from fingerexo_cli.io.store import committed_folder, final_path, write_text
+
+
+def _snapshot(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and not p.name.startswith(".fingerexo.lock")}
+
+
+def test_a_failed_run_leaves_the_earlier_result_byte_for_byte(tmp_path):
+    out = tmp_path / "out"
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "report.json", "first")
+        (folder / "sub").mkdir()
+        write_text(folder / "sub" / "model.xml", "<mujoco/>")
+    before = _snapshot(out)
+    with pytest.raises(OutputError, match="No space left") as failure:
+        with committed_folder(out, "test") as folder:
+            write_text(folder / "sub_new.xml", "second")          # written, then the disk fills up
+            raise OSError(errno.ENOSPC, "No space left on device", str(folder / "report.json"))
+    assert str(out / "report.json") in str(failure.value), "the error names the folder the user gave"
+    assert _snapshot(out) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")], "a staging folder was left behind"
+
+
+def test_a_finished_run_replaces_the_folder_entirely(tmp_path):
+    out = tmp_path / "out"
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "old_only.txt", "earlier run")
+        write_text(folder / "both.txt", "earlier")
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "both.txt", "later")
+        assert (out / "old_only.txt").is_file(), "the earlier result stays readable until the commit"
+    assert _snapshot(out) == {"both.txt": b"later"}
+
+
+def test_paths_written_inside_map_to_the_committed_folder(tmp_path):
+    out = tmp_path / "out"
+    with committed_folder(out, "test") as folder:
+        inside = folder / "a" / "b.txt"
+        assert folder != out and final_path(inside) == out / "a" / "b.txt"
+    assert final_path(tmp_path / "elsewhere.txt") == tmp_path / "elsewhere.txt"
+
+
+def test_a_killed_runs_staging_folder_is_cleared_by_the_next_run(tmp_path):
+    out = tmp_path / "out"
+    stale = tmp_path / ".out.staging-999999"
+    stale.mkdir()
+    write_text(stale / "partial.txt", "half")
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "done.txt", "whole")
+    assert not stale.exists() and _snapshot(out) == {"done.txt": b"whole"}
