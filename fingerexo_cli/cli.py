@@ -6,6 +6,7 @@ import functools
 import json
 import signal
 import sys
+import threading
 from enum import Enum
 from pathlib import Path
 from typing import Optional
@@ -42,6 +43,25 @@ def root(version: bool = typer.Option(False, "--version", callback=_print_versio
                                       help="print the version and exit")) -> None:
     """Virtual prototyping of a hand exoskeleton: coupled finger-exoskeleton MuJoCo model + CMC."""
     sys.unraisablehook = _deliver_swallowed_interrupt
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+
+
+_TERMINATED: list[int] = []
+
+
+def _terminate(signum, frame):
+    """SIGTERM (a scheduler's stop, ``kill``) stops a command as Ctrl-C does (a sweep flushes what
+    finished; files are whole), and the command exits 143 instead of 130."""
+    _TERMINATED.append(signum)
+    signal.raise_signal(signal.SIGINT)
+
+
+def _stopped(command: str, detail: str) -> typer.Exit:
+    """The one line and the exit code of a stopped command: 130 after Ctrl-C, 143 after SIGTERM."""
+    word, code = ("terminated", 143) if _TERMINATED else ("interrupted", 130)
+    err_console.print(f"{word}: {detail}", markup=False, highlight=False, soft_wrap=True)
+    return typer.Exit(code=code)
 
 
 def _deliver_swallowed_interrupt(unraisable) -> None:
@@ -71,9 +91,8 @@ def clean_errors(fn):
             raise typer.Exit(code=2)
         except KeyboardInterrupt:
             command = fn.__name__.replace("_", "-")
-            err_console.print(f"interrupted: fingerexo {command} stopped; files it finished are kept, none is "
-                              "half-written", markup=False, highlight=False, soft_wrap=True)
-            raise typer.Exit(code=130)
+            raise _stopped(command, f"fingerexo {command} stopped; files it finished are kept, none is "
+                                    "half-written")
     return wrapper
 
 
@@ -377,15 +396,12 @@ def sweep(config: Path = typer.Argument(..., help="study YAML (trial, sweep, pat
                             series=series.value if series else None, progress=True,
                             log=lambda message: console.print(message, markup=False, highlight=False))
     except KeyboardInterrupt:    # before the cases started (validation, cluster start-up) or a second Ctrl-C
-        err_console.print(f"interrupted; whatever finished is in {out}; continue with --resume", markup=False,
-                          highlight=False, soft_wrap=True)
-        raise typer.Exit(code=130)
+        raise _stopped("sweep", f"whatever finished is in {out}; continue with --resume")
     counts = ", ".join(f"{n} {status}" for status, n in summary.counts.items())
     if summary.interrupted:
-        err_console.print(f"interrupted: {summary.n_run} cases finished in this run ({counts}); "
-                          f"{summary.n_missing} of {summary.n_cases} not run; results flushed to {out}; "
-                          "continue with --resume", markup=False, highlight=False, soft_wrap=True)
-        raise typer.Exit(code=130)
+        raise _stopped("sweep", f"{summary.n_run} cases finished in this run ({counts}); "
+                                f"{summary.n_missing} of {summary.n_cases} not run; results flushed to {out}; "
+                                "continue with --resume")
     skipped = f", {summary.n_skipped} skipped (already done)" if summary.n_skipped else ""
     console.print(f"{summary.n_cases} cases ({counts}){skipped} in {summary.wall_s:.1f} s -> {out}",
                   markup=False, highlight=False, soft_wrap=True)
@@ -414,9 +430,7 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
             result = reproduce_ensemble(out, ensemble, full=full, workers=workers, study=study,
                                         log=lambda message: err_console.print(message, markup=False, highlight=False))
         except KeyboardInterrupt:
-            err_console.print(f"interrupted; the members that finished are in {out}", markup=False,
-                              highlight=False, soft_wrap=True)
-            raise typer.Exit(code=130)
+            raise _stopped("reproduce", f"the members that finished are in {out}")
         table = Table(title=f"paper findings over {len(result.members)} calibrations ({result.wall_s:.0f} s)")
         for column in ("section", "finding", "paper", "ours (central)", "range", "holds in", "verdict"):
             table.add_column(column, overflow="fold")
@@ -433,9 +447,7 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
         result = run_reproduce(out, full=full, model=model, workers=workers, study=study,
                                log=lambda message: err_console.print(message, markup=False, highlight=False))
     except KeyboardInterrupt:
-        err_console.print(f"interrupted; the parts that finished are in {out}", markup=False, highlight=False,
-                          soft_wrap=True)
-        raise typer.Exit(code=130)
+        raise _stopped("reproduce", f"the parts that finished are in {out}")
     table = Table(title=f"paper findings on {Path(result.model).name} ({result.study}, {result.wall_s:.0f} s)")
     for column in ("section", "finding", "paper", "ours", "verdict"):
         table.add_column(column, overflow="fold")
@@ -521,9 +533,8 @@ def optimize(config: Path = typer.Argument(..., help="optimisation YAML (trial, 
                                log=lambda message: console.print(message, markup=False, highlight=False))
     console.print(best_table(summary, config))
     if summary.interrupted:
-        err_console.print(f"interrupted: {len(summary.rows)} of {summary.n_trials} evaluations in {out}; "
-                          "continue with --resume", markup=False, highlight=False, soft_wrap=True)
-        raise typer.Exit(code=130)
+        raise _stopped("optimize", f"{len(summary.rows)} of {summary.n_trials} evaluations in {out}; "
+                                   "continue with --resume")
     console.print(f"{summary.n_run} evaluations in {summary.wall_s:.1f} s ({summary.n_previous} from before) -> {out}",
                   markup=False, highlight=False, soft_wrap=True)
 
@@ -554,7 +565,7 @@ def calibrate(config: Path = typer.Argument(..., help="calibration YAML: an opti
     console.print(f"{len(summary.rows)} evaluations in {summary.wall_s:.1f} s -> {out} (topology {topology})",
                   markup=False, highlight=False)
     if summary.interrupted:
-        raise typer.Exit(code=130)
+        raise typer.Exit(code=143 if _TERMINATED else 130)
     if apply:
         try:
             config_name = str(config.resolve().relative_to(REPO_ROOT))
@@ -631,7 +642,7 @@ def sensitivity(config: Path = typer.Argument(..., help="sensitivity YAML (trial
     console.print(f"{summary.n_points} points ({counts}), {summary.n_evaluations} evaluations in "
                   f"{summary.wall_s:.1f} s -> {out}", markup=False, highlight=False, soft_wrap=True)
     if summary.interrupted:
-        raise typer.Exit(code=130)
+        raise typer.Exit(code=143 if _TERMINATED else 130)
 
 
 def main() -> None:  # pragma: no cover

@@ -108,9 +108,12 @@ def test_a_yaml_1_1_or_empty_override_is_refused(tmp_path, override, text):
 
 
 @pytest.mark.parametrize("kind, text", [("folder", "a folder, not a spec file"), ("device", "not a regular file"),
-                                        ("deep", "nested too deeply to be a spec")])
+                                        ("deep", "nested too deeply to be a spec"),
+                                        ("loop", "a symbolic link loop"),
+                                        ("dangling", "a symbolic link to gone.yaml, which does not exist")])
 def test_what_is_not_a_spec_file_says_what_it_is(tmp_path, kind, text):
-    """A folder named x.yaml, a device (/dev/null) and YAML nested 5000 deep (RecursionError in the parser)."""
+    """A folder named x.yaml, a device (/dev/null), YAML nested 5000 deep (RecursionError in the parser), a
+    symbolic link to itself and one to nothing: each says what it is, not 'file not found'."""
     import os
 
     if kind == "folder":
@@ -118,6 +121,9 @@ def test_what_is_not_a_spec_file_says_what_it_is(tmp_path, kind, text):
         path.mkdir()
     elif kind == "device":
         path = os.devnull
+    elif kind in ("loop", "dangling"):
+        path = tmp_path / "x.yaml"
+        path.symlink_to("x.yaml" if kind == "loop" else "gone.yaml")
     else:
         path = tmp_path / "deep.yaml"
         path.write_text("k1: " + "[" * 5000 + "]" * 5000 + "\n")
@@ -271,3 +277,22 @@ def test_bad_measured_files_are_one_line(measured, tmp_path, edit, text):
     lines = [line for line in result.output.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and str(path) in lines[0] and text in lines[0], lines
     assert not (tmp_path / "out").exists()
+
+
+def test_a_reference_outside_a_joints_range_is_refused_with_the_range(tmp_path):
+    """MCP asked for 100 deg on a -50..90 deg joint (validate, run), and a sweep one of whose cases asks for
+    it: refused before anything runs, naming the joint, the angle and the range."""
+    trial = tmp_path / "past.yaml"
+    trial.write_text("trajectory: {duration_s: 4.0, joints: {mcp: {amplitude_deg: 50}, pip: {amplitude_deg: 37.5}}}\n")
+    for argv in (["validate", str(trial)], ["run", str(trial), "--out", str(tmp_path / "out")]):
+        result = runner.invoke(app, argv)
+        assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
+        assert ("field 'trajectory.joints.mcp': the reference takes mcp to 100.0 deg, outside its range "
+                "[-50, 90] deg") in result.output
+    assert not (tmp_path / "out").exists()
+    study = tmp_path / "study.yaml"
+    study.write_text(f"trial: {CONFIGS / 'healthy.yaml'}\nsweep:\n  parameters:\n"
+                     "    trajectory.joints.mcp.amplitude_deg: [30, 50]\n")
+    result = runner.invoke(app, ["sweep", str(study), "--out", str(tmp_path / "sweep"), "--executor", "serial"])
+    assert result.exit_code == 2 and "takes mcp to 100.0 deg" in result.output, result.output
+    assert not (tmp_path / "sweep").exists()

@@ -8,6 +8,7 @@ modules."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -121,3 +122,33 @@ def test_ctrl_c_stops_cleanly(command, tmp_path):
     if kind == "folder":
         assert not (out / HOLDER_FILE).exists()
         filelock.FileLock(str(out / LOCK_FILE), timeout=0).acquire()      # free again
+
+
+@pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
+                         ids=["ctrl-c", "sigterm"])
+def test_a_signal_to_the_whole_process_group_at_any_moment_of_a_sweep_stops_it_in_one_line(signum, code, word,
+                                                                                         tmp_path):
+    """Ctrl-C at a terminal (and a scheduler's SIGTERM) reaches every process of the group: the command, its
+    forkserver, which imports the trial code for its first seconds, and the workers. At any moment,
+    start-up included, the command exits 130 (143) with one line and no traceback, and leaves no child."""
+    for delay_s in (0.8, 1.6, 2.4, 3.2):
+        out = tmp_path / f"out_{delay_s}"
+        process = subprocess.Popen([sys.executable, "-m", "fingerexo_cli.cli", "sweep", str(CONFIGS / "smoke.yaml"),
+                                    "--out", str(out), "--workers", "2"], preexec_fn=_sigint_default,
+                                   start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            time.sleep(delay_s)
+            family = [psutil.Process(process.pid), *psutil.Process(process.pid).children(recursive=True)]
+            os.killpg(process.pid, signum)
+            stdout, stderr = process.communicate(timeout=60)
+        finally:
+            process.kill()
+        if process.returncode == 0 and "12 cases" in stdout:
+            continue                              # it had finished before the signal landed
+        assert process.returncode == code, (delay_s, stdout + stderr)
+        assert "Traceback" not in stdout + stderr and "Aborted" not in stdout + stderr, (delay_s, stdout + stderr)
+        lines = [line for line in stderr.splitlines() if line.strip()]
+        assert lines and lines[-1].startswith(word), (delay_s, stderr)
+        time.sleep(1.0)
+        alive = [p for p in family[1:] if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+        assert not alive, (delay_s, [" ".join(p.cmdline()[:4]) for p in alive])

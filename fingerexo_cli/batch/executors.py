@@ -19,6 +19,8 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
+import socket
 import threading
 import time
 import uuid
@@ -102,8 +104,33 @@ def _pool_context():
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["fingerexo_cli.batch.worker", "fingerexo_cli.sim.trial"])
+        _start_forkserver_shielded()
         return context
     return multiprocessing.get_context("spawn")
+
+
+def _start_forkserver_shielded() -> None:
+    """Start the forkserver (and multiprocessing's resource tracker) ignoring SIGINT and SIGTERM, a
+    disposition a process keeps through exec: Python's forkserver ignores Ctrl-C only once it has imported its
+    preloaded modules, so a Ctrl-C to the process group in the first seconds of a sweep killed it
+    mid-import, with a traceback, and the command ended as 'Aborted.', exit 1. This process holds SIGINT
+    blocked meanwhile (Linux never discards a blocked signal, even one ignored: it is delivered, to the
+    handler restored, as the mask is restored). A SIGTERM to the group stops this process as Ctrl-C does
+    (the CLI), not the server under it. The workers the server forks ignore both; this process stops
+    them (SIGKILL, :func:`kill_pool`), and the server exits when this process closes its pipe."""
+    from multiprocessing import forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    shielded = (signal.SIGINT, signal.SIGTERM)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, set(shielded))
+    handlers = {sig: signal.signal(sig, signal.SIG_IGN) for sig in shielded}
+    try:
+        forkserver.ensure_running()
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def kill_pool(pool: ProcessPoolExecutor) -> None:
@@ -208,6 +235,44 @@ class ProcessRunner:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+PROBE_TIMEOUT_S = 5.0
+MAX_HANDSHAKE_FRAMES = 1 << 16      # a Dask message's first 8 bytes: its frame count (a handful)
+
+
+def check_scheduler_address(address: str) -> None:
+    """A ``--scheduler`` that is a Dask scheduler, checked before the client is made: the address parses
+    (``tcp://HOST:PORT``), something accepts a connection there within 5 s, and over TCP it greets as Dask
+    does (both ends send a handshake message at once, whose first 8 bytes count its frames). An HTTP
+    server or another service there is one line, not a hang or a client that reads its reply as a
+    length (``MemoryError: Unable to allocate 3.07 EiB``)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location) if scheme == "tcp" else (None, None)
+    except (ValueError, TypeError) as exc:
+        raise SpecError(f"--scheduler {address!r}: not a Dask scheduler address (tcp://HOST:PORT): {exc}") from None
+    if scheme != "tcp":
+        return                                    # tls://, inproc://, ucx://: left to the client
+    try:
+        with socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S) as sock:
+            sock.settimeout(PROBE_TIMEOUT_S)
+            greeting = b""
+            while len(greeting) < 8:
+                chunk = sock.recv(8 - len(greeting))
+                if not chunk:
+                    break
+                greeting += chunk
+    except TimeoutError:
+        raise SpecError(f"--scheduler {address}: no Dask scheduler answered within {PROBE_TIMEOUT_S:g} s "
+                        "(something else is listening there)") from None
+    except OSError as exc:
+        raise SpecError(f"--scheduler {address}: cannot connect: {exc.strerror or exc}") from None
+    if len(greeting) < 8 or int.from_bytes(greeting, "little") > MAX_HANDSHAKE_FRAMES:
+        raise SpecError(f"--scheduler {address}: what answers there is not a Dask scheduler "
+                        f"(it sent {greeting[:8]!r})")
+
+
 class DaskRunner:
     """Cases as Dask tasks, on a new local cluster of ``workers`` single-thread processes or on the
     cluster of an existing scheduler (``scheduler`` address)."""
@@ -220,9 +285,10 @@ class DaskRunner:
                             "(pip install 'dask[distributed]')") from None
         self._cluster = None
         if scheduler:
+            check_scheduler_address(scheduler)
             try:
                 self._client = Client(scheduler, timeout=10)
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, ValueError) as exc:
                 raise SpecError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
         else:
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

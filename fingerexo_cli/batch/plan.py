@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import mujoco
+import numpy as np
 from pydantic import ValidationError
 
 from fingerexo_cli.batch.cases import Case, expand_cases, format_params
@@ -179,10 +181,52 @@ def _name_signature(data: Any) -> Any:
     return data if isinstance(data, str) else None
 
 
-def check_trial_against_model(trial: TrialSpec, source: str) -> None:
+RANGE_TOLERANCE_DEG = 0.1     # a reference may touch a range end (a filtered motion file: overshoot by a hair)
+
+
+def joint_ranges(model: mujoco.MjModel) -> dict[str, tuple[float, float, bool]]:
+    """``{joint: (lo, hi, rotational)}`` of the model's limited hinge and slide joints (rad or m)."""
+    ranges = {}
+    for j in range(model.njnt):
+        kind = int(model.jnt_type[j])
+        if model.jnt_limited[j] and kind in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            lo, hi = model.jnt_range[j]
+            ranges[model.joint(j).name] = (float(lo), float(hi), kind == int(mujoco.mjtJoint.mjJNT_HINGE))
+    return ranges
+
+
+def check_reference_in_range(trial: TrialSpec, ranges: dict[str, tuple[float, float, bool]], source: str) -> None:
+    """Refuse a reference that asks a joint for an angle outside its range (one line: the joint, how far
+    the reference takes it, the range): a stop, not the muscles, would then decide the motion."""
+    reference = reference_from_spec(trial.trajectory)
+    duration = trial.trajectory.duration_s
+    t = np.linspace(0.0, duration, max(2, int(np.ceil(duration / 0.005)) + 1))
+    q = reference.evaluate(t)[0]
+    trajectory = trial.trajectory
+    for k, joint in enumerate(reference.joints):
+        if joint not in ranges:
+            continue
+        lo, hi, rotational = ranges[joint]
+        scale, unit = (180.0 / np.pi, "deg") if rotational else (1000.0, "mm")
+        tolerance = RANGE_TOLERANCE_DEG / scale if rotational else 1e-4
+        low, high = float(q[:, k].min()), float(q[:, k].max())
+        if low >= lo - tolerance and high <= hi + tolerance:
+            continue
+        field = next((f"trajectory.{part}.{joint}" for part in ("joints", "coupled", "held_deg")
+                      if joint in getattr(trajectory, part)), "trajectory.file")
+        worst = low if lo - low > high - hi else high
+        raise SpecError(f"{source}: field '{field}': the reference takes {joint} to {worst * scale:.1f} {unit}, "
+                        f"outside its range [{lo * scale:.4g}, {hi * scale:.4g}] {unit}: a range stop, not the "
+                        "actuators, would hold it there")
+
+
+def check_trial_against_model(trial: TrialSpec, source: str) -> dict[str, tuple[float, float, bool]]:
     """Names the model must have (actuators, tendons, joints): build it once; the reference must cover
-    every weighted joint."""
-    trial = build_model(trial, source=source).trial
+    every weighted joint and stay inside every joint's range. Returns the model's joint ranges."""
+    built = build_model(trial, source=source)
+    trial = built.trial
+    ranges = joint_ranges(built.model)
+    check_reference_in_range(trial, ranges, source)
     joints = reference_from_spec(trial.trajectory).joints
     missing = [j for j in trial.cmc.weights if j not in joints]
     if missing:
@@ -194,6 +238,7 @@ def check_trial_against_model(trial: TrialSpec, source: str) -> None:
     if untracked:
         raise SpecError(f"{source}: field 'aggregate_joints': {untracked} are not tracked; tracked joints: "
                         f"{', '.join(trial.cmc.weights)}")
+    return ranges
 
 
 def load_study(path: Path | str) -> StudyPlan:
@@ -205,15 +250,16 @@ def load_study(path: Path | str) -> StudyPlan:
     apply_pathologies(base, [p.as_dict() for p in spec.pathology], str(path))   # fail before expanding
     cases = expand_cases(spec, base, source=str(path), root=path.parent)
     trials: list[TrialSpec] = []
-    checked: set = set()
+    checked: dict = {}
     for k, case in enumerate(cases):
         source = f"{path} (case {k + 1} of {len(cases)}: {format_params(case.params) or 'base trial'})"
         try:
             trial = trial_from_dict(case.trial, source, path.parent)
             signature = _name_signature(case.trial)
             if signature not in checked:
-                check_trial_against_model(trial, source)
-                checked.add(signature)
+                checked[signature] = check_trial_against_model(trial, source)
+            else:                       # the same names: only the reference's reach is new
+                check_reference_in_range(trial, checked[signature], source)
         except FingerexoError as exc:
             raise _locate_case_error(spec, path, raw, raw_source, base, exc) from None
         trials.append(trial)
@@ -247,7 +293,9 @@ def check_corners(base: dict[str, Any], bounds: dict[str, tuple[float, float]], 
         source = f"{path} ({section} at their {label} bounds: {format_params(params)})"
         trial = trial_from_dict(trial_with(base, params, path, section), source, path.parent)
         if index == 0:
-            check_trial_against_model(trial, source)
+            ranges = check_trial_against_model(trial, source)
+        else:
+            check_reference_in_range(trial, ranges, source)
 
 
 def metric_names(base: dict[str, Any], path: Path) -> set[str] | None:

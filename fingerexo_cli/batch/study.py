@@ -101,6 +101,7 @@ class StudyResults:
         self.rows: dict[str, dict] = {}
         self._counts = {status: 0 for status in COUNTED_ALWAYS}
         self.journal: Journal | None = None
+        self.notes: list[str] = []                      # what reading the earlier run had to repair
         if resume and self.out.is_dir():
             self._load_previous()
         for row in self.rows.values():
@@ -136,10 +137,21 @@ class StudyResults:
         metrics.parquet for cases the journal lacks. A row whose series went missing is run again."""
         records: dict[str, dict] = {}
         parquet = self.out / METRICS_FILE
+        journal = read_journal(self.out / JOURNAL_FILE)
         if parquet.is_file():
-            for row in pd.read_parquet(parquet).to_dict("records"):
+            try:
+                table = pd.read_parquet(parquet)
+            except Exception as exc:           # pyarrow's ArrowInvalid, OSError: a truncated or foreign file
+                if not journal:
+                    raise OutputError(f"{parquet}: unreadable ({type(exc).__name__}) and the journal beside it "
+                                      "holds no case to rebuild it from; run without --resume to start "
+                                      "afresh") from None
+                self.notes.append(f"{parquet}: unreadable ({type(exc).__name__}); rebuilt from the journal "
+                         f"({len(journal)} cases), the rest run again")
+                table = pd.DataFrame({"case_id": []})
+            for row in table.to_dict("records"):
                 records[str(row["case_id"])] = {"row": row, "series": False}
-        for record in read_journal(self.out / JOURNAL_FILE):
+        for record in journal:
             row = record.get("row") or {}
             if "case_id" in row:
                 records[str(row["case_id"])] = record
@@ -214,9 +226,11 @@ def _versions() -> dict[str, str]:
 
 
 def study_hash(plan: StudyPlan, series_mode: str) -> str:
-    """SHA-1 of what a study's results depend on: the resolved spec (the series mode it writes included),
-    the base trial (paths relative to the study's folder) and the case ids, in order."""
-    spec = plan.spec.model_dump(mode="json") | {"series": str(series_mode), "description": None}
+    """SHA-1 of what a study's results depend on: the resolved spec (its own ``series`` as written, and the
+    series mode the run writes, which ``--series`` may set), the base trial (paths relative to the study's
+    folder) and the case ids, in order: a resume after the file's ``series:`` changed is refused, as one
+    with another ``--series`` is."""
+    spec = plan.spec.model_dump(mode="json") | {"series_written": str(series_mode), "description": None}
     body = {"spec": spec, "base_trial": json.loads(canonical_json(plan.base_trial, plan.folder)),
             "cases": [c.case_id for c in plan.cases]}
     return hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()
@@ -287,6 +301,8 @@ def _run_claimed(plan: StudyPlan, out: Path, series_mode: str, start: float, wor
                  on_case: Callable[[dict], None] | None) -> StudySummary:
     results = StudyResults(out, plan, series_mode, resume)
     skipped = len(results.rows)
+    for note in results.notes:
+        log(note)
     if resume:
         log(f"resume: {skipped} of {len(plan.cases)} cases already done in {out}, skipped")
     tasks = [CaseTask(case_id=case.case_id, trial=trial, source=f"{plan.path} (case {case.case_id})",

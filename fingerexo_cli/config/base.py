@@ -7,6 +7,8 @@ Nothing here opens a model or a data file: checks against files and models are t
 from __future__ import annotations
 
 import copy
+import errno
+import os
 import re
 import types
 from pathlib import Path
@@ -101,6 +103,19 @@ def parse_yaml_value(text: str) -> Any:
     return yaml.load(text, Loader=_SpecLoader)  # noqa: S506 - a SafeLoader subclass
 
 
+def missing(path: Path) -> str:
+    """Why a path that does not exist as a file is not there: not found, or a symbolic link that loops
+    or points at nothing (which ``exists()`` alone reports as not found)."""
+    if not path.is_symlink():
+        return "file not found"
+    try:
+        os.stat(path)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "a symbolic link loop (it leads back to itself), not a file"
+    return f"a symbolic link to {os.readlink(path)}, which does not exist"
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """A spec file's top-level mapping. Missing, empty, binary, invalid YAML, duplicate keys and a
     top level that is not a mapping are one-line :class:`SpecError` s naming the file (and line)."""
@@ -108,7 +123,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
     if path.is_dir():
         raise SpecError(f"{path}: a folder, not a spec file")
     if not path.is_file():
-        raise SpecError(f"{path}: not a regular file" if path.exists() else f"{path}: file not found")
+        raise SpecError(f"{path}: not a regular file" if path.exists() else f"{path}: {missing(path)}")
     try:
         text = path.read_text()
     except UnicodeDecodeError:

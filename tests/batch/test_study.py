@@ -252,6 +252,27 @@ def test_resume_of_a_finished_study_runs_nothing(eight, tmp_path):
     assert len(table(out)) == 8 and not (out / "series.h5").exists()
 
 
+def test_resume_rebuilds_a_corrupt_metrics_table_from_the_journal_or_refuses_without_one(eight, tmp_path):
+    """metrics.parquet overwritten with garbage, the journal intact: --resume rebuilds the table from the
+    journal and runs nothing again; with the journal emptied too, it refuses in one line (exit 2) and
+    leaves the folder as it was."""
+    study, _, reference = eight
+    out = tmp_path / "out"
+    runner = CliRunner()
+    first = runner.invoke(app, ["sweep", str(study), "--out", str(out), "--executor", "serial", "--series", "none"])
+    assert first.exit_code == 0, first.output
+    (out / "metrics.parquet").write_bytes(b"not a parquet file")
+    again = runner.invoke(app, ["sweep", str(study), "--out", str(out), "--resume"])
+    assert again.exit_code == 0 and "rebuilt from the journal" in again.output and "8 skipped" in again.output, again.output
+    same_metrics(table(out), reference)
+    (out / "metrics.parquet").write_bytes(b"not a parquet file")
+    (out / ".journal.jsonl").write_text("")
+    refused = runner.invoke(app, ["sweep", str(study), "--out", str(out), "--resume"])
+    lines = [line for line in refused.output.strip().splitlines() if line.strip()]
+    assert refused.exit_code == 2 and len(lines) == 1 and "no case to rebuild it from" in lines[0], refused.output
+    assert (out / "metrics.parquet").read_bytes() == b"not a parquet file"
+
+
 def test_resume_runs_again_exactly_the_cases_whose_series_went_missing(eight, tmp_path):
     """A finished study with series; two groups deleted from series.h5: --resume runs those two cases
     and only those, and the folder ends with every case's row and series once."""
@@ -300,7 +321,8 @@ def test_resume_of_a_changed_study_is_refused(eight, tmp_path):
     run_study(short, out, executor="serial", progress=False)
     changed = write_study(tmp_path / "b", {**EIGHT, "trial": {**EIGHT["trial"], "trajectory": {"duration_s": 0.3}},
                                            "sweep": {"parameters": {"k1": [250]}}})
-    for path, extra in ((changed, []), (short, ["--series", "full"])):
+    series_in_file = write_study(tmp_path / "c", {**EIGHT, "sweep": {"parameters": {"k1": [250]}}, "series": "full"})
+    for path, extra in ((changed, []), (short, ["--series", "full"]), (series_in_file, [])):
         result = CliRunner().invoke(app, ["sweep", str(path), "--out", str(out), "--resume", "--executor", "serial",
                                           *extra])
         assert result.exit_code == 2 and "holds the results of a different study" in result.output, result.output
