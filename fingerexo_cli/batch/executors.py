@@ -118,7 +118,7 @@ def _start_forkserver_shielded() -> None:
     handler restored, as the mask is restored). A SIGTERM to the group stops this process as Ctrl-C does
     (the CLI), not the server under it. The workers the server forks ignore both; this process stops
     them (SIGKILL, :func:`kill_pool`), and the server exits when this process closes its pipe."""
-    from multiprocessing import forkserver
+    from multiprocessing import forkserver  # lazy: only where the platform has the forkserver start method
 
     if threading.current_thread() is not threading.main_thread():
         return
@@ -245,7 +245,7 @@ def check_scheduler_address(address: str) -> None:
     does (both ends send a handshake message at once, whose first 8 bytes count its frames). An HTTP
     server or another service there is one line, not a hang or a client that reads its reply as a
     length (``MemoryError: Unable to allocate 3.07 EiB``)."""
-    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.addressing import parse_address, parse_host_port  # lazy: only the dask executor
 
     try:
         scheme, location = parse_address(address)

@@ -161,12 +161,27 @@ def _swap_in(staging: Path, real: Path) -> None:
 
 
 def final_path(path: Path | str) -> Path:
-    """Where ``path`` (written inside a :func:`committed_folder`) lies once the folder is committed."""
+    """Where ``path`` (written inside a :func:`committed_folder`, itself perhaps inside another) lies once
+    the folders are committed."""
     path = Path(path)
-    for staging, real in _STAGED.items():
-        if path == staging or staging in path.parents:
-            return real / path.relative_to(staging)
-    return path
+    while True:                       # the innermost staging folder first: it lies inside the outer one
+        inside = [s for s in _STAGED if path == s or s in path.parents]
+        if not inside:
+            return path
+        staging = max(inside, key=lambda s: len(s.parts))
+        path = _STAGED[staging] / path.relative_to(staging)
+
+
+def _finalised(value):
+    """``value`` with every string that names a path inside a staging folder named as committed (what a
+    manifest records must still be true after the commit)."""
+    if isinstance(value, dict):
+        return {k: _finalised(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finalised(v) for v in value]
+    if isinstance(value, (str, Path)) and _STAGED and STAGING in str(value):
+        return str(final_path(value))
+    return value
 
 
 def _holder(out: Path) -> str:
@@ -328,7 +343,7 @@ def write_manifest(path: Path, spec: dict, extra: dict | None = None) -> None:
         body["model_sha256"], files = model_sha256(model)
         if len(files) > 1:
             body["model_files"] = files
-    write_text(path, json.dumps(body, indent=2, default=str))
+    write_text(path, json.dumps(_finalised(body), indent=2, default=str))
 
 
 def read_series(path: Path) -> dict[str, tuple[dict[str, np.ndarray], dict[str, list[str]]]]:

@@ -50,7 +50,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from fingerexo_cli.batch.plan import read_trial_dict, trial_from_dict  # noqa: E402
 from fingerexo_cli.errors import DataError, SolverError  # noqa: E402
 from fingerexo_cli.io.opensim import Storage, read_storage, write_trial_sto  # noqa: E402
-from fingerexo_cli.io.store import claimed_folder, ensure_folder, save_figure, write_csv, write_table  # noqa: E402
+from fingerexo_cli.io.store import committed_folder, ensure_folder, final_path, save_figure, write_csv, write_table  # noqa: E402
 from fingerexo_cli.sim.trial import run_trial  # noqa: E402
 
 
@@ -222,11 +222,11 @@ def run_opensim_cmc(setup: CMCSetup, out: Path) -> OpenSimRun:
                 wall = time.perf_counter() - start
         except Exception as exc:
             raise SolverError(f"{setup.path}: OpenSim's CMC raised {type(exc).__name__}: "
-                              f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''} (log: {log})") from None
+                              f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''} (log: {final_path(log)})") from None
         finally:
             os.chdir(cwd)
         if not ok:
-            raise SolverError(f"{setup.path}: OpenSim's CMC did not finish (log: {log})")
+            raise SolverError(f"{setup.path}: OpenSim's CMC did not finish (log: {final_path(log)})")
         shutil.copytree(results, ensure_folder(out), dirs_exist_ok=True)
         states = read_storage(out / f"{setup.name}_states.sto")
         forces = read_storage(out / f"{setup.name}_Actuation_force.sto")
@@ -314,7 +314,7 @@ def compare_opensim(config: Path | str, setup_path: Path | str, out: Path | str,
     setup = read_cmc_setup(setup_path)
     import_opensim()                                   # fail before running anything
     spec = _our_spec(config, list(overrides or []), setup, notes)
-    with claimed_folder(out, "compare-opensim") as out:
+    with committed_folder(out, "compare-opensim") as out:
         return _compare_into(out, config, setup, spec, notes)
 
 
@@ -409,7 +409,7 @@ def _compare_into(out: Path, config: Path, setup: CMCSetup, spec, notes: list[st
     csv = write_csv(out / "comparison.csv", pd.DataFrame(rows), index=False)
     png = plot_comparison(out / "comparison.png", grid, tracked, coordinate, q_ours, q_ref, osr, force_names, f_ours)
     files += [csv, png]
-    return ComparisonResult(rows=rows, notes=notes, out=out, files=files)
+    return ComparisonResult(rows=rows, notes=notes, out=final_path(out), files=[final_path(f) for f in files])
 
 
 def plot_comparison(path: Path, grid, tracked, coordinate, q_ours, q_ref, osr: OpenSimRun, force_names, f_ours) -> Path:

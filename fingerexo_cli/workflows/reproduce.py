@@ -19,6 +19,7 @@ How a finding over the grid is measured (feasible designs only, ``status == ok``
 from __future__ import annotations
 
 import json
+import os
 import re
 import time
 from dataclasses import asdict, dataclass, field
@@ -35,7 +36,7 @@ from fingerexo_cli.workflows.experiments import ExperimentResult, list_experimen
 from fingerexo_cli.batch.single import run_trial_to_folder
 from fingerexo_cli.batch.study import run_study
 from fingerexo_cli.batch.plan import load_study, load_trial
-from fingerexo_cli.io.store import claimed_folder, write_csv, write_manifest, write_text
+from fingerexo_cli.io.store import committed_folder, final_path, write_csv, write_manifest, write_text
 from fingerexo_cli.names import FINGER_JOINTS, SPRINGS
 from fingerexo_cli.paths import CONFIGS_DIR
 
@@ -399,7 +400,10 @@ def _study_file(out: Path, base: Path, model: Path | None) -> Path:
         return base
     data = yaml.safe_load(base.read_text())
     data["trial"] = str((base.parent / data["trial"]).resolve())
-    data["overrides"] = list(data.get("overrides", [])) + [f"model={model}"]
+    # relative to the study file (how a study's overrides resolve): true in the staging folder it is
+    # written in and in the folder that folder becomes (io.store.committed_folder), one level alike
+    relative = os.path.relpath(Path(model).resolve(), out.resolve())
+    data["overrides"] = list(data.get("overrides", [])) + [f"model={relative}"]
     return write_text(out / base.name, yaml.safe_dump(data, sort_keys=False))
 
 
@@ -430,7 +434,7 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
         raise SpecError(f"--study {study}: file not found")
     _check_stiffness_study(base_study)
     overrides = [f"model={model_path}"] if model_path is not None else []
-    with claimed_folder(out_dir, "reproduce") as out:
+    with committed_folder(out_dir, "reproduce") as out:
         log("healthy, low and high stiffness trials")
         healthy = run_trial_to_folder(CONFIGS / "healthy.yaml", overrides, out / "healthy")
         low = run_trial_to_folder(CONFIGS / "low_stiffness.yaml", overrides, out / "low_stiffness")
@@ -447,11 +451,12 @@ def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None 
         grid = pd.read_parquet(out / "stiffness" / "metrics.parquet")
         findings = score(healthy, low, high, experiments, grid)
         wall_s = time.perf_counter() - start
-        model_name = str(model_path) if model_path is not None else str(load_trial(CONFIGS / "healthy.yaml").model)
+        model_name = str(final_path(model_path)) if model_path is not None else str(load_trial(CONFIGS / "healthy.yaml").model)
         extra = {"model": model_name, "study": study.name, "n_designs": len(grid), "wall_s": wall_s}
         files = write_scorecard(out, findings, extra)
         write_manifest(out / "manifest.json", {"full": full, "model": model_name}, extra)
-    return ReproduceResult(out, findings, wall_s, model_name, study.name, files + [out / "manifest.json"])
+    return ReproduceResult(final_path(out), findings, wall_s, model_name, study.name,
+                           [final_path(f) for f in files + [out / "manifest.json"]])
 
 
 # --- the ensemble scorecard ------------------------------------------------------------------------------
@@ -527,7 +532,7 @@ def reproduce_ensemble(out_dir: Path | str, table: Path | str, full: bool = Fals
     log = log or (lambda message: None)
     members_table = read_table(table)
     central = int(np.flatnonzero(members_table["central"].astype(bool))[0]) if members_table["central"].any() else 0
-    with claimed_folder(out_dir, "reproduce") as out:
+    with committed_folder(out_dir, "reproduce") as out:
         models = member_models(table, out / "models")
         results = []
         for k, model in enumerate(models):
@@ -543,4 +548,4 @@ def reproduce_ensemble(out_dir: Path | str, table: Path | str, full: bool = Fals
         write_text(out / "scorecard.json", json.dumps({**extra, "findings": [asdict(f) for f in findings]},
                                                       indent=2, default=str))
         write_manifest(out / "manifest.json", {"full": full, "ensemble": str(table)}, extra)
-    return EnsembleResult(out, findings, results, wall_s)
+    return EnsembleResult(final_path(out), findings, results, wall_s)

@@ -59,3 +59,20 @@ def test_a_killed_runs_staging_folder_is_cleared_by_the_next_run(tmp_path):
     with committed_folder(out, "test") as folder:
         write_text(folder / "done.txt", "whole")
     assert not stale.exists() and _snapshot(out) == {"done.txt": b"whole"}
+
+
+def test_a_manifest_written_inside_names_the_committed_paths(tmp_path):
+    """A model written in the staging folder and run from there (``reproduce --ensemble``'s members, a
+    nested committed folder inside): the manifest records where it lies once committed."""
+    import json
+
+    from fingerexo_cli.io.store import write_manifest
+
+    out = tmp_path / "out"
+    with committed_folder(out, "test") as folder:
+        model = write_text(folder / "models" / "m.xml", "<mujoco/>")
+        with committed_folder(folder / "member", "test") as inner:
+            write_manifest(inner / "manifest.json", {"model": str(model)}, {"study": str(inner / "s.yaml")})
+    body = json.loads((out / "member" / "manifest.json").read_text())
+    assert body["spec"]["model"] == str(out / "models" / "m.xml") and body["study"] == str(out / "member" / "s.yaml")
+    assert (out / "models" / "m.xml").is_file()

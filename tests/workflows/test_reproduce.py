@@ -91,6 +91,16 @@ def reproduced(tmp_path_factory):
     return out / "run", result.output
 
 
+def test_reproduce_commits_its_folder_whole_and_records_the_committed_paths(reproduced):
+    """Written in a staging sibling, swapped in at the end: none is left beside it, and no file inside
+    names the staging folder (a manifest's model or study path is true after the commit)."""
+    out, _ = reproduced
+    assert not [p for p in out.parent.iterdir() if ".staging-" in p.name or ".previous-" in p.name]
+    for path in out.rglob("*"):
+        if path.is_file() and path.suffix in (".json", ".yaml", ".csv"):
+            assert ".staging-" not in path.read_text(), path
+
+
 def test_reproduce_writes_a_scorecard_with_every_finding(reproduced):
     out, output = reproduced
     card = json.loads((out / "scorecard.json").read_text())
