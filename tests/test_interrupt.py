@@ -152,3 +152,21 @@ def test_a_signal_to_the_whole_process_group_at_any_moment_of_a_sweep_stops_it_i
         time.sleep(1.0)
         alive = [p for p in family[1:] if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
         assert not alive, (delay_s, [" ".join(p.cmdline()[:4]) for p in alive])
+
+
+def test_sigterm_stops_a_run_as_ctrl_c_does_with_exit_143(tmp_path):
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "fingerexo_cli.cli", "run", str(_long_trial(tmp_path)),
+                                "--out", str(out)], preexec_fn=_sigint_default, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        _wait_until_working(process, out, "folder")
+        process.send_signal(signal.SIGTERM)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 143, stdout + stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert "Traceback" not in stderr and lines and lines[-1].startswith("terminated: fingerexo run stopped"), stderr
+    assert not (out / HOLDER_FILE).exists()
+    assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name], "the staging folder was left"
