@@ -202,6 +202,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
                                         "simulation rate)", min=1, max=10_000),
           settle_s: float = typer.Option(0.0, "--settle-s", min=0, max=60, help="seconds the finger first settles "
                                          "under the first tensions, unrecorded, so the trial starts at rest"),
+          noise_seed: Optional[int] = typer.Option(None, "--noise-seed", help="draw the noise apart from the inputs: "
+                                                   "trials of one --seed and other noise seeds repeat one input"),
           list_effects: bool = typer.Option(False, "--list-effects", help="print the effect library and exit")):
     """Write a synthetic measured trial: multisine exotendon tensions, the model (with hidden effects) and noise."""
     from fingerexo_cli.model.effects import parse_effects
@@ -236,7 +238,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
     trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
                        effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
-                       load_cell_noise_N=load_cell_noise_n, input_design=input_design, settle_s=settle_s)
+                       load_cell_noise_N=load_cell_noise_n, input_design=input_design, settle_s=settle_s,
+                       noise_seed=noise_seed)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
     console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
 
@@ -267,8 +270,9 @@ def diagnose(model: Path = typer.Option(DEFAULT_MODEL, "--model", help="MJCF mod
     if report["effect"]:
         for e, sd in zip(report["effect"], report["uncertainty"]):
             params = ", ".join(f"{k} = {v:.4g} +- {sd.get(k, float('nan')):.2g}" for k, v in e["parameters"].items())
-            table.add_row("named" if report["verdict"] == "explained" else "best candidate (does not explain the data)",
-                      f"{e['name']} at {e['location']}: {params}")
+            label = {"explained": "named", "ambiguous": "one of several that fit (see below)"}.get(
+                report["verdict"], "best candidate (does not explain the data)")
+            table.add_row(label, f"{e['name']} at {e['location']}: {params}")
     else:
         table.add_row("named", "none (no candidate lowers the held-out error significantly)")
     named_steps = [s for s in report["steps"] if s.get("significant") and s.get("runner_up")]

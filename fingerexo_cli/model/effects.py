@@ -177,6 +177,12 @@ class Effect(ABC):
     params: tuple[Param, ...] = ()
     screened = True           # False: a second functional form, tried against its family's screened form
     nested_start: dict[str, float] = {}   # a form's parameters where it is its family's screened form (its fit's start)
+    reduces_to: dict[str, float] = {}     # the same, where it is no fit start: the form's base values
+
+    @classmethod
+    def base_values(cls) -> dict[str, float]:
+        """The parameter values at which this form is its family's screened form (empty for that form)."""
+        return cls.reduces_to or cls.nested_start
 
     # --- where it can be -------------------------------------------------------------------------
     def locations(self, model: mujoco.MjModel, exotendons: list[str]) -> list[str]:
@@ -439,6 +445,7 @@ class CoulombFrictionStribeck(Effect):
     description = "dry joint friction with a Stribeck breakaway peak"
     params = (Param("f_Nm", "N m", 0.0, 0.05, 2e-3), Param("ratio", "-", 1.0, 4.0, 2.0, shape=True),
               Param("v_s_rad_s", "rad/s", 0.02, 2.0, 0.3, shape=True))
+    reduces_to = {"ratio": 1.0}
     mjcf = False
     screened = False
 

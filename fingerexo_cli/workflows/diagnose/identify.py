@@ -44,6 +44,7 @@ from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, form
 from fingerexo_cli.workflows.diagnose.evaluate import FIT_STRIDE, Evaluator, residuals, residuals_and_rms
 from fingerexo_cli.workflows.diagnose.noise import NoiseModel, gain_sd
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
+from fingerexo_cli.workflows.diagnose.noise import from_repeats as noise_from_repeats
 from fingerexo_cli.workflows.diagnose.transmission import TRANSMISSION_EFFECTS
 from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, screen
 
@@ -213,6 +214,9 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     judged = heldout_trials if use_heldout else fit_trials
     noise = estimate_noise(nominal_held if use_heldout else residuals(model, exotendons, base, fit_trials, outputs),
                            len(judged[0].time_s), 1.0 / float(np.median(np.diff(judged[0].time_s))))
+    repeated = noise_from_repeats(fit_trials + heldout_trials, outputs)
+    if repeated is not None:          # trials that repeat one input: the noise's size from their differences
+        noise = noise.with_repeats(*repeated)
     sigma = noise.sd
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held, nominal_rms)
     setting = _Setting(model, exotendons, base, ctx, fit_trials, heldout_trials, outputs, use_heldout, noise,
@@ -474,11 +478,27 @@ def _refit_jointly(model, exotendons, base, chosen, chosen_sd, current: Candidat
     return joint, refitted, sds, record
 
 
+BASE_TOLERANCE = 0.01     # of a parameter's range: a nested form this close to its base value is the base form
+
+
 def _simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:
-    """A power-law damping exponent within 2 SD of 1 is reported as viscous (MJCF damping)."""
+    """The simplest form the fit cannot tell from the one fitted: a power-law damping exponent within 2 SD
+    of 1 is viscous (MJCF damping); a nested form whose extra parameters sit at their base values (within
+    2 SD, or BASE_TOLERANCE of their range: a Stribeck ratio of 1.0002) is its family's screened form, with
+    the parameters they share (Coulomb friction at the Stribeck form's Coulomb level)."""
     n = inst.parameters.get("exponent")
     if inst.name == "joint_damping" and n is not None and abs(n - 1.0) <= 2.0 * sd.get("exponent", 0.0):
         return EffectInstance(inst.name, inst.location, inst.parameters | {"exponent": 1.0})
+    effect = LIBRARY[inst.name]
+    base = effect.base_values()
+    if base and family_of(inst.name) != inst.name:
+        ranges = {p.name: p.hi - p.lo for p in effect.params}
+        at_base = all(abs(inst.parameters.get(k, v) - v) <= max(2.0 * sd.get(k, 0.0), BASE_TOLERANCE * ranges[k])
+                      for k, v in base.items())
+        if at_base:
+            family = family_of(inst.name)
+            shared = {p.name for p in LIBRARY[family].params}
+            return EffectInstance(family, inst.location, {k: v for k, v in inst.parameters.items() if k in shared})
     return inst
 
 

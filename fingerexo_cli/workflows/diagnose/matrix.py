@@ -142,12 +142,15 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
 
 def verdict(d) -> str:
     """The report's verdict (:func:`fingerexo_cli.workflows.diagnose.run.verdict_of`) from a diagnosis: explained
-    when every channel's held-out error after the named effects is within EXPLAINED_FACTOR noise SDs,
-    none when the nominal model already is, partial otherwise."""
+    when every channel's held-out error after the named effects is within EXPLAINED_FACTOR noise SDs and
+    each named effect was told from its runner-up (ambiguous where one was not), none when the nominal
+    model already is, partial otherwise."""
     floor = EXPLAINED_FACTOR * d.noise_sd_rad
     if max(d.nominal.heldout_rms.values()) <= floor:
         return "none"
-    return "explained" if d.effects and max(d.final.heldout_rms.values()) <= floor else "partial"
+    if not (d.effects and max(d.final.heldout_rms.values()) <= floor):
+        return "partial"
+    return "explained" if d.distinguishable else "ambiguous"
 
 
 def passes(result: dict, noise_deg: float) -> bool:

@@ -39,10 +39,40 @@ class NoiseModel:
     block: int
     rate_hz: float
     high_to_low: float   # the noise spectrum's level well above F_GAP_HZ over its level just above: 1 white
+    source: str = "spectrum"     # where sd comes from: "spectrum" (one residual) or "repeats" (:func:`from_repeats`)
+    n_repeats: int = 0           # pairs of repeated trials it was read from
 
     def as_dict(self) -> dict:
         return {"sd_rad": self.sd, "spectrum_high_to_low": self.high_to_low, "white": bool(self.high_to_low > 0.5),
-                "gap_band_hz": F_GAP_HZ}
+                "gap_band_hz": F_GAP_HZ, "source": self.source, "repeated_pairs": self.n_repeats}
+
+    def with_repeats(self, sd: float, n_pairs: int) -> "NoiseModel":
+        return NoiseModel(sd, self.block, self.rate_hz, self.high_to_low, "repeats", n_pairs)
+
+
+def _same_input(a, b) -> bool:
+    """Two measured trials that drive the model alike: one time base, the same commanded tensions and
+    excitations (to rounding)."""
+    if a.time_s.shape != b.time_s.shape or not np.allclose(a.time_s, b.time_s, rtol=0, atol=1e-9):
+        return False
+    for x, y in ((a.tension_N, b.tension_N), (a.excitation, b.excitation)):
+        if set(x) != set(y) or not all(np.allclose(x[k], y[k], rtol=1e-9, atol=1e-12) for k in x):
+            return False
+    return True
+
+
+def from_repeats(trials: list, outputs: list[str]) -> tuple[float, int] | None:
+    """The sensor noise's SD from trials that repeat one input: the model moves alike in each, so their
+    angles differ by noise alone, of whatever colour, slow drift included (which no spectrum of one trial
+    tells from a slow model gap: fitting an AR(1) spectrum above F_GAP_HZ to AR(1) noise of rho 0.95 and
+    0.40 deg and extrapolating it gave 0.30-1.35 deg). With pairs (a, b) of repeats: sd^2 =
+    mean((a - b)^2) / 2 over the pairs' output channels. ``(sd, pairs)``, or None without a repeat."""
+    pairs = [(a, b) for i, a in enumerate(trials) for b in trials[i + 1:] if _same_input(a, b)]
+    squares = [np.mean((a.angle_rad[j] - b.angle_rad[j]) ** 2) for a, b in pairs for j in outputs
+               if j in a.angle_rad and j in b.angle_rad]
+    if not squares:
+        return None
+    return float(np.sqrt(np.mean(squares) / 2.0)), len(pairs)
 
 
 def estimate(r: np.ndarray, block: int, rate_hz: float = 100.0) -> NoiseModel:

@@ -25,6 +25,7 @@ from fingerexo_cli.io.store import committed_folder, final_path, save_figure, wr
 from fingerexo_cli.model.augment import listed_effects, write_augmented  # noqa: E402
 from fingerexo_cli.model.build import load_model  # noqa: E402
 from fingerexo_cli.model.effects import make_plan  # noqa: E402
+from fingerexo_cli.workflows.diagnose.ambiguity import alternatives  # noqa: E402
 from fingerexo_cli.workflows.diagnose.transmission import fit_transmission  # noqa: E402
 from fingerexo_cli.names import EXOTENDONS  # noqa: E402
 from fingerexo_cli.workflows.diagnose.identify import EXPLAINED_FACTOR, Diagnosis, diagnose  # noqa: E402
@@ -100,12 +101,22 @@ PARTS = ("start", "middle", "end")
 
 def verdict_of(report: dict) -> dict:
     """``explained``: every output channel's gap after the augmentation is within EXPLAINED_FACTOR x the
-    sensor-noise floor (``noise_sd_rad``), and effects were named; ``none``: the nominal model is already
-    within it (nothing to explain); ``partial``: some channel stays above it, whether or not an effect was
+    sensor-noise floor (``noise_sd_rad``), and effects were named, each told from its runner-up;
+    ``ambiguous``: the same, but some named effect was not told from its runner-up (the alternatives and
+    the trial that would separate them: :mod:`.ambiguity`); ``none``: the nominal model is already within
+    it (nothing to explain); ``partial``: some channel stays above it, whether or not an effect was
     named. A partial verdict names the channels, where their residual is largest (the third of the trial
     and of the angle range) and says that no effect of the library closes the gap."""
     floor = EXPLAINED_FACTOR * report["noise_sd_rad"]
     above = {j: gap for j, gap in report["gap_per_channel_after"].items() if gap > floor}
+    if not above and report["effect"] and not report.get("distinguishable", True):
+        rivals = alternatives(report.get("steps", []))
+        told = "; ".join(f"{r['named']} from {r['alternative']} ({r['z_behind']:.1f} noise SDs behind): "
+                         f"{r['to_tell_apart']}" for r in rivals) or "a named effect from its runner-up"
+        return {"verdict": "ambiguous", "explained_factor": EXPLAINED_FACTOR, "unexplained": [],
+                "alternatives": rivals,
+                "verdict_reason": (f"every channel's gap is within {EXPLAINED_FACTOR:g} x the noise floor "
+                                   f"({np.rad2deg(floor):.3f} deg), but the data do not tell {told}")}
     if not above:
         verdict = "explained" if report["effect"] else "none"
         return {"verdict": verdict, "explained_factor": EXPLAINED_FACTOR, "unexplained": [],

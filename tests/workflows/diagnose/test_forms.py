@@ -169,3 +169,18 @@ def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
     assert identify._explained(path.current, st.noise.sd, True), path.current.heldout_rms
     [swap] = [s for s in path.steps if s["step"] == "swap" and s["kept"]]
     assert swap["replaced"]["name"] == "nonlinear_passive_stiffness" and swap["runner_up"]["z_behind"] > 0
+
+
+@pytest.mark.parametrize("name, base", [(n, LIBRARY[n].base_values()) for n in LIBRARY if LIBRARY[n].base_values()])
+def test_a_nested_form_at_its_base_value_is_reported_as_the_simpler_form(name, base):
+    """Every nested form, its extra parameters at their base values to within rounding (a Stribeck ratio of
+    1.0002): reported as its family's screened form, with the parameters they share; off its base (by more
+    than 2 SD and 1 % of the range) it stays the nested form."""
+    effect = LIBRARY[name]
+    at_base = {p.name: base.get(p.name, p.typical) for p in effect.params}
+    nudged = {k: v + (2e-4 * (p.hi - p.lo) if k in base else 0.0) for (k, v), p in zip(at_base.items(), effect.params)}
+    simpler = identify._simplest(EffectInstance(name, "loc", nudged), {})
+    family = family_of(name)
+    assert simpler.name == family and set(simpler.parameters) == {p.name for p in LIBRARY[family].params}
+    away = {k: v + (0.2 * (p.hi - p.lo) if k in base else 0.0) for (k, v), p in zip(at_base.items(), effect.params)}
+    assert identify._simplest(EffectInstance(name, "loc", away), {k: 0.01 * abs(v) for k, v in away.items()}).name == name

@@ -70,3 +70,21 @@ def test_coloured_noise_on_clean_data_names_no_effect_in_at_least_9_of_10_seeds(
                             heldout_seed=302 + 3 * seed, noise_cutoff_hz=5.0, drift_deg=0.2)
         named.append(r["named"])
     assert sum(not n for n in named) >= 9, named
+
+
+def test_repeated_trials_give_the_noise_size_of_any_colour_drift_included():
+    """Two trials of one input (one seed, two noise seeds): 0.4 deg low-passed at 5 Hz plus 0.2 deg of slow
+    drift, whose total SD (0.45 deg) their difference gives, where one trial's spectrum above 3 Hz sees
+    neither the drift nor the noise's low band. Trials of other inputs are not repeats."""
+    from fingerexo_cli.workflows.diagnose.synth import synthesize
+
+    model = rig_model()
+    kw = dict(duration_s=6.0, noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2, settle_s=0.5, seed=11)
+    a, b = (synthesize(model, EXO, noise_seed=k, **kw) for k in (1, 2))
+    other = synthesize(model, EXO, **(kw | {"seed": 12}))
+    joints = list(a.angle_rad)
+    sd, pairs = N.from_repeats([a, b, other], joints)
+    truth = np.sqrt(0.4**2 + 0.2**2)
+    assert pairs == 1 and np.rad2deg(sd) == pytest.approx(truth, rel=0.15)
+    assert N.from_repeats([a, other], joints) is None
+    assert not np.allclose(a.angle_rad[joints[0]], b.angle_rad[joints[0]]), "the noise differs between repeats"

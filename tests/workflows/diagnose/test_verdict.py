@@ -69,3 +69,32 @@ def test_an_effect_outside_the_library_is_reported_partial_not_as_the_answer(tmp
     assert np.rad2deg(report["gap_after"]) > 1.0          # far from closed, whatever the best candidate did
     stored = (tmp_path / "out" / "report.json").read_text()
     assert '"verdict": "partial"' in stored
+
+
+def test_effects_that_close_the_gap_but_are_not_told_from_their_runner_up_are_ambiguous_not_explained():
+    """The confident wrong name of the hidden-case matrix: the gap closed to the noise, but the runner-up
+    0.3 noise SDs behind. The verdict says the data cannot decide, with the alternative and the trial
+    that would."""
+    edge = EXPLAINED_FACTOR * NOISE
+    report = _report({"mcp": 0.5 * edge, "pip": 0.5 * edge}, [{"name": "passive_muscle_scale", "location": "FDPI"}])
+    report |= {"distinguishable": False, "steps": [
+        {"step": 1, "significant": True, "best": {"name": "passive_muscle_scale", "location": "FDPI"},
+         "runner_up": {"name": "tendon_friction", "location": "TFD", "z_behind": 0.3}, "distinguishable": False}]}
+    out = verdict_of(report)
+    assert out["verdict"] == "ambiguous"
+    [alt] = out["alternatives"]
+    assert alt["named"] == "passive_muscle_scale@FDPI" and alt["alternative"] == "tendon_friction@TFD"
+    assert "TFD" in alt["to_tell_apart"] and "FDPI" in alt["to_tell_apart"]
+    assert "do not tell passive_muscle_scale@FDPI from tendon_friction@TFD (0.3 noise SDs behind)" in out["verdict_reason"]
+    report["distinguishable"] = True
+    assert verdict_of(report)["verdict"] == "explained"
+
+
+def test_what_tells_two_effects_apart_follows_what_their_forces_depend_on():
+    from fingerexo_cli.workflows.diagnose.ambiguity import to_tell_apart
+
+    same_place = to_tell_apart({"name": "joint_damping", "location": "pip"}, {"name": "nonlinear_passive_stiffness",
+                                                                             "location": "pip"})
+    assert "another speed" in same_place and "speed" in same_place and "angle" in same_place
+    apart = to_tell_apart({"name": "joint_damping", "location": "pip"}, {"name": "joint_damping", "location": "dip"})
+    assert "moves pip while dip is still" in apart
