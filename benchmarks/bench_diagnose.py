@@ -19,8 +19,10 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
   (``--pairs N``: the first N pairs), 0.2 deg;
 * (c) coloured noise: every effect (large) under 0.4 deg of noise low-passed at 5 Hz plus 0.2 deg of
   slow drift, and 10 clean seeds under the same noise (false positives);
-* (d) outside the library: a 50 ms transport delay between the measured and the delivered tension (the
-  right answer: ``partial``);
+* (d) outside the library (``matrix.OUTSIDE_LIBRARY``): a 50 ms transport delay between the measured and
+  the delivered tension, a PIP-DIP coupling spring, the hand rolled 30 deg (gravity tilted towards the
+  hinges), a steady 1 N tone of FDPI; 0.2 and 1 deg (the right answer: ``partial`` or ``ambiguous``,
+  never ``explained``);
 * (e) inputs: Coulomb friction or viscous damping at DIP beside the large passive stiffness at PIP, 0.4
   deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
 
@@ -48,7 +50,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.run import exotendons_of
-from fingerexo_cli.workflows.diagnose.matrix import CASES, NOISE_LEVELS_DEG, passes, rig_model, run_matrix_case
+from fingerexo_cli.workflows.diagnose.matrix import (CASES, INPUT_DELAY_S, NOISE_LEVELS_DEG, OUTSIDE_LIBRARY, edited,
+                                                      passes, rig_model, rig_text, run_matrix_case)
 TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 1.0}),
                EffectInstance("cable_slack", "TE", {"slack_N": 0.5}))
 
@@ -59,11 +62,10 @@ SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "
                 "passive_muscle_shift": "FDPI"}
 POWER_LAW_DAMPING = EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 0.5})   # its second form
 COLOURED = dict(noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2)
-DELAY_S = 0.05
 
 
 def _right(r: dict, expect: str = "named") -> bool:
-    return r["verdict"] == "partial" if expect == "partial" else bool(r["family_right"])
+    return r["verdict"] in ("partial", "ambiguous") if expect == "partial" else bool(r["family_right"])
 
 
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
@@ -135,14 +137,18 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 bar.advance(task)
     if "d" in blocks:
         out["d"] = []
-        for noise in NOISE_LEVELS_DEG:
-            label = f"{1000 * DELAY_S:.0f} ms input delay, {noise:g} deg"
-            if not wanted(label):
-                continue
-            r = run_matrix_case(model, exo, [], noise, input_delay_s=DELAY_S)
-            out["d"].append(r | {"case": label, "right": _right(r, "partial")})
-            checkpoint(out)
-            bar.advance(task)
+        text = rig_text()                    # the extended blocks run on the rig
+        for kind, edit in OUTSIDE_LIBRARY.items():
+            truth = None if edit is None else edited(text, edit)
+            for noise in NOISE_LEVELS_DEG:
+                label = f"{kind}, {noise:g} deg"
+                if not wanted(label):
+                    continue
+                r = run_matrix_case(model, exo, [], noise, input_delay_s=INPUT_DELAY_S if edit is None else 0.0,
+                                    truth_model=truth)
+                out["d"].append(r | {"case": label, "right": _right(r, "partial")})
+                checkpoint(out)
+                bar.advance(task)
     return out
 
 

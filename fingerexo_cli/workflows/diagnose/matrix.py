@@ -39,7 +39,12 @@ def rig_model() -> mujoco.MjModel:
     (``anatomy.Design`` before calibration), whose finger 1-2 N cable tensions move through its range and
     whose links rock on strap hinges (interface compliance). The calibrated default model is 10x more
     loaded; the matrix's magnitudes and inputs are not sized for it (README, "Discrepancy workflow")."""
-    return mujoco.MjModel.from_xml_string(exo_model_text(anatomy.Design(topology="rocking")))
+    return mujoco.MjModel.from_xml_string(rig_text())
+
+
+def rig_text() -> str:
+    """The rig's MJCF (:func:`rig_model`), for edits of the truth (:data:`OUTSIDE_LIBRARY`)."""
+    return exo_model_text(anatomy.Design(topology="rocking"))
 
 
 @dataclass(frozen=True)
@@ -102,17 +107,70 @@ def curve_error(fitted: EffectInstance, true: EffectInstance, model: mujoco.MjMo
     return float(np.sqrt(np.mean((a - b) ** 2)) / max(np.sqrt(np.mean(b**2)), 1e-300))
 
 
+def lateral_band(spec: mujoco.MjSpec) -> None:
+    """A PIP-DIP coupling spring (as the extensor's lateral bands couple the two joints): a fixed tendon
+    q_pip - q_dip of 0.02 N m/rad, which no effect of the library expresses (each acts at one joint)."""
+    band = spec.add_tendon(name="lateral_band", stiffness=[0.02, 0, 0])
+    band.wrap_joint("pip", 1.0)
+    band.wrap_joint("dip", -1.0)
+
+
+def rolled_hand(spec: mujoco.MjSpec) -> None:
+    """The hand rolled 30 deg about the forearm from palm-down (the finger's hinges lie along x): gravity
+    tilted towards the hinge axes, its moment about each of them x cos 30; the inertia unchanged (the
+    library's segment mass scales both)."""
+    angle = np.deg2rad(30.0)
+    g = float(np.linalg.norm(spec.option.gravity))
+    spec.option.gravity = [g * np.sin(angle), 0.0, -g * np.cos(angle)]
+
+
+TONE_N = 1.0
+
+
+def flexor_tone(spec: mujoco.MjSpec) -> None:
+    """Muscle tone: a steady 1 N pull of FDPI (an actuator of constant force along its tendon: a spastic
+    flexor at rest), where the library has FDPI's passive force-length curve (length-dependent) and
+    constant moments one joint at a time."""
+    tone = spec.add_actuator(name="tone_FDPI", target=spec.actuator("FDPI").target)
+    tone.trntype = mujoco.mjtTrn.mjTRN_TENDON
+    tone.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    tone.gainprm = [0.0] + [0.0] * 9
+    tone.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    tone.biasprm = [-TONE_N] + [0.0] * 9
+
+
+# effects the library was not built for (block (d) of benchmarks/bench_diagnose.py): the right verdict is
+# partial or ambiguous, never explained. Each is an edit of the truth's MJCF, or (the delay) of its input.
+OUTSIDE_LIBRARY = {
+    "50 ms input delay": None,
+    "PIP-DIP coupling spring": lateral_band,
+    "hand rolled 30 deg": rolled_hand,
+    "FDPI tone, 1 N": flexor_tone,
+}
+INPUT_DELAY_S = 0.05
+
+
+def edited(model_text: str, edit) -> mujoco.MjModel:
+    spec = mujoco.MjSpec.from_string(model_text)
+    edit(spec)
+    return spec.compile()
+
+
 def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[EffectInstance], noise_deg: float,
              duration_s: float = 10.0, seeds=FIT_SEEDS, heldout_seed: int = HELDOUT_SEED,
              workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
-             input_delay_s: float = 0.0, input_design: str = "multisine", settle_s: float = 0.0) -> dict:
+             input_delay_s: float = 0.0, input_design: str = "multisine", settle_s: float = 0.0,
+             truth_model: mujoco.MjModel | None = None) -> dict:
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed or drifting
-    noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result."""
+    noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result.
+    ``truth_model``: the trials come from it (an MJCF edit the library has no effect for), the diagnosis
+    works on ``model``."""
     noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s,
                  input_design=input_design, settle_s=settle_s)
-    fit = [synthesize(model, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
-    held = [synthesize(model, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
-    truth = synthesize(model, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
+    source = model if truth_model is None else truth_model
+    fit = [synthesize(source, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
+    held = [synthesize(source, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
+    truth = synthesize(source, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
                        input_delay_s=input_delay_s, input_design=input_design, settle_s=settle_s)
     start = time.perf_counter()
     d = diagnose(model, exotendons, fit, held, workers=workers)
