@@ -135,21 +135,33 @@ def committed_folder(out: Path | str, command: str):
             shutil.rmtree(staging, ignore_errors=True)
 
 
+OUTPUTS_FILE = ".fingerexo.outputs.json"     # what the last committed run wrote in its folder
+
+
 def _swap_in(staging: Path, real: Path) -> None:
-    """Replace ``real``'s contents (its lock aside) with ``staging``'s: the old entries move to a sibling,
-    the new ones in, then the old ones are deleted; a failure while moving in puts the old ones back."""
+    """Replace the last run's outputs in ``real`` with ``staging``'s: the entries the last committed run
+    wrote (its ``OUTPUTS_FILE``) and those this run writes move to a sibling, the new ones in, then the
+    old ones are deleted; a failure while moving in puts the old ones back. Anything else in the folder
+    (a user's own files: ``--out data/`` beside the measured trials) is left as it is."""
     previous = real.parent / f".{real.name}{PREVIOUS}{os.getpid()}"
     shutil.rmtree(previous, ignore_errors=True)
     previous.mkdir()
-    kept = {LOCK_FILE, HOLDER_FILE}
-    old = [e for e in real.iterdir() if e.name not in kept]
+    record = real / OUTPUTS_FILE
+    try:
+        earlier = set(json.loads(record.read_text())) if record.is_file() else set()
+    except (OSError, ValueError, TypeError):
+        earlier = set()
+    new = sorted(e.name for e in staging.iterdir())
+    kept = {LOCK_FILE, HOLDER_FILE, OUTPUTS_FILE}
+    old = [real / name for name in sorted(earlier | set(new))
+           if name not in kept and "/" not in name and ((real / name).exists() or (real / name).is_symlink())]
     for entry in old:
         entry.rename(previous / entry.name)
     moved = []
     try:
-        for entry in staging.iterdir():
-            entry.rename(real / entry.name)
-            moved.append(real / entry.name)
+        for name in new:
+            (staging / name).rename(real / name)
+            moved.append(real / name)
     except OSError:
         for entry in moved:
             entry.rename(staging / entry.name)
@@ -157,6 +169,8 @@ def _swap_in(staging: Path, real: Path) -> None:
             (previous / entry.name).rename(entry)
         previous.rmdir()
         raise
+    with contextlib.suppress(OSError):          # a missing record only keeps the next run from deleting these
+        write_text(record, json.dumps(new))
     shutil.rmtree(previous, ignore_errors=True)
 
 

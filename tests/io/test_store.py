@@ -13,7 +13,7 @@ from fingerexo_cli.io.store import committed_folder, final_path, write_text
 
 def _snapshot(folder):
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.name.startswith(".fingerexo.lock")}
+            if p.is_file() and not p.name.startswith(".fingerexo")}
 
 
 def test_a_failed_run_leaves_the_earlier_result_byte_for_byte(tmp_path):
@@ -41,6 +41,20 @@ def test_a_finished_run_replaces_the_folder_entirely(tmp_path):
         write_text(folder / "both.txt", "later")
         assert (out / "old_only.txt").is_file(), "the earlier result stays readable until the commit"
     assert _snapshot(out) == {"both.txt": b"later"}
+
+
+def test_a_users_own_files_in_the_folder_are_left_as_they_are(tmp_path):
+    """``--out data/`` beside the measured trials: the commit replaces what the last run wrote (and what
+    this one writes), never the user's files, whatever the run."""
+    out = tmp_path / "data"
+    out.mkdir()
+    (out / "trial.csv").write_text("measured")
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "report.json", "first")
+        write_text(folder / "first_only.png", "plot")
+    with committed_folder(out, "test") as folder:
+        write_text(folder / "report.json", "second")
+    assert _snapshot(out) == {"trial.csv": b"measured", "report.json": b"second"}
 
 
 def test_paths_written_inside_map_to_the_committed_folder(tmp_path):
