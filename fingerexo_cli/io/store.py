@@ -130,27 +130,30 @@ def committed_folder(out: Path | str, command: str):
                 where = final_path(exc.filename) if exc.filename else real
                 raise OutputError(f"{where}: cannot write: {exc.strerror or exc}; the earlier result in "
                                   f"{real} is as it was") from None
-            _swap_in(staging, real)
+            _swap_in(staging, real, command)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
 
 
-OUTPUTS_FILE = ".fingerexo.outputs.json"     # what the last committed run wrote in its folder
+OUTPUTS_FILE = ".fingerexo.outputs.json"     # per command, what its last committed run wrote in the folder
 
 
-def _swap_in(staging: Path, real: Path) -> None:
-    """Replace the last run's outputs in ``real`` with ``staging``'s: the entries the last committed run
-    wrote (its ``OUTPUTS_FILE``) and those this run writes move to a sibling, the new ones in, then the
+def _swap_in(staging: Path, real: Path, command: str) -> None:
+    """Replace ``command``'s last outputs in ``real`` with ``staging``'s: the entries its last committed
+    run wrote (``OUTPUTS_FILE``) and those this run writes move to a sibling, the new ones in, then the
     old ones are deleted; a failure while moving in puts the old ones back. Anything else in the folder
-    (a user's own files: ``--out data/`` beside the measured trials) is left as it is."""
+    (another command's outputs, ``plot`` beside a ``run``; a user's own files, ``--out data/`` beside
+    the measured trials) is left as it is."""
     previous = real.parent / f".{real.name}{PREVIOUS}{os.getpid()}"
     shutil.rmtree(previous, ignore_errors=True)
     previous.mkdir()
     record = real / OUTPUTS_FILE
     try:
-        earlier = set(json.loads(record.read_text())) if record.is_file() else set()
-    except (OSError, ValueError, TypeError):
-        earlier = set()
+        outputs = json.loads(record.read_text()) if record.is_file() else {}
+        outputs = outputs if isinstance(outputs, dict) else {}
+    except (OSError, ValueError):
+        outputs = {}
+    earlier = set(outputs.get(command, []))
     new = sorted(e.name for e in staging.iterdir())
     kept = {LOCK_FILE, HOLDER_FILE, OUTPUTS_FILE}
     old = [real / name for name in sorted(earlier | set(new))
@@ -169,8 +172,10 @@ def _swap_in(staging: Path, real: Path) -> None:
             (previous / entry.name).rename(entry)
         previous.rmdir()
         raise
+    outputs = {c: [n for n in names if n not in new] for c, names in outputs.items() if c != command}
+    outputs[command] = new                     # a name this run wrote is this command's now
     with contextlib.suppress(OSError):          # a missing record only keeps the next run from deleting these
-        write_text(record, json.dumps(new))
+        write_text(record, json.dumps(outputs, indent=1, sort_keys=True))
     shutil.rmtree(previous, ignore_errors=True)
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from fingerexo_cli.io.store import claimed_folder, write_text
+from fingerexo_cli.io.store import committed_folder, write_text, final_path
 from fingerexo_cli.model import anatomy as A
 from fingerexo_cli.names import EXO_JOINT_OF_PHALANX, EXOTENDONS, SPRINGS
 
@@ -590,5 +590,5 @@ def model_texts(calibrated: bool = True) -> dict[str, str]:
 
 def write_models(folder: Path, calibrated: bool = True) -> list[Path]:
     texts = model_texts(calibrated)
-    with claimed_folder(folder, "build-models") as folder:
-        return [write_text(folder / name, text) for name, text in texts.items()]
+    with committed_folder(folder, "build-models") as folder:     # only its own files: models/ holds others
+        return [final_path(write_text(folder / name, text)) for name, text in texts.items()]

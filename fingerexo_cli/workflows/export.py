@@ -24,7 +24,7 @@ import pandas as pd
 
 from fingerexo_cli.errors import DataError, SpecError
 from fingerexo_cli.io.opensim import write_motion, write_trial_sto
-from fingerexo_cli.io.store import claimed_folder, read_series, write_csv
+from fingerexo_cli.io.store import committed_folder, read_series, write_csv, final_path
 
 FORMATS = ("sto", "mot", "csv")
 DEFAULT_RESERVE_TORQUE_NM = 0.001        # the trial spec's default (config.trial.CMCSettings)
@@ -100,9 +100,11 @@ def export_series(series_path: Path | str, out: Path | str, to: str = "sto", cas
         if not model or not Path(model).is_file():
             raise DataError(f"{series_path.with_name('manifest.json')}: the model {model!r} it names is not a file")
         reserve = float((trial.get("cmc") or {}).get("reserve_torque_Nm", DEFAULT_RESERVE_TORQUE_NM))
-    with claimed_folder(out, "export") as folder:
+    with committed_folder(out, "export") as folder:
         if to == "csv":
-            return [write_csv(folder / f"{name or 'trial'}.csv", table_of(arrays, attrs), index=False)]
-        if to == "mot":
-            return [write_motion(folder / "motion.mot", arrays, attrs, model)]
-        return write_trial_sto(folder, arrays, attrs, model, reserve)
+            files = [write_csv(folder / f"{name or 'trial'}.csv", table_of(arrays, attrs), index=False)]
+        elif to == "mot":
+            files = [write_motion(folder / "motion.mot", arrays, attrs, model)]
+        else:
+            files = write_trial_sto(folder, arrays, attrs, model, reserve)
+        return [final_path(f) for f in files]

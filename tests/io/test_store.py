@@ -57,6 +57,19 @@ def test_a_users_own_files_in_the_folder_are_left_as_they_are(tmp_path):
     assert _snapshot(out) == {"trial.csv": b"measured", "report.json": b"second"}
 
 
+def test_another_commands_outputs_in_the_folder_are_left_as_they_are(tmp_path):
+    """``fingerexo plot X --out X`` (or ``export``) beside a ``run`` in X: each replaces its own outputs only."""
+    out = tmp_path / "run"
+    with committed_folder(out, "run") as folder:
+        write_text(folder / "metrics.parquet", "rows")
+    for _ in range(2):
+        with committed_folder(out, "plot") as folder:
+            write_text(folder / "heatmap.png", "png")
+    with committed_folder(out, "run") as folder:
+        write_text(folder / "metrics.parquet", "rows again")
+    assert _snapshot(out) == {"metrics.parquet": b"rows again", "heatmap.png": b"png"}
+
+
 def test_paths_written_inside_map_to_the_committed_folder(tmp_path):
     out = tmp_path / "out"
     with committed_folder(out, "test") as folder:
