@@ -114,12 +114,11 @@ def committed_folder(out: Path | str, command: str):
     that replaces the folder's contents only once everything is written (renames, which need no disk
     space). A run that fails, or is interrupted, leaves the earlier result as it was, byte for byte, or
     no result; never a mix of two runs. Paths written inside refer to the sibling: :func:`final_path`
-    gives their committed place (a relative path between two files inside is the same in both)."""
+    gives their committed place (a relative path between two files inside is the same in both). Where the
+    folder's parent takes no sibling (``--out .``, a parent not writable), the staging folder is a hidden
+    one inside it, which the commit never counts as an output."""
     with claimed_folder(out, command) as real:
-        for stale in real.parent.glob(f".{real.name}{STAGING}*"):     # a killed run's (we hold the lock)
-            shutil.rmtree(stale, ignore_errors=True)
-        staging = real.parent / f".{real.name}{STAGING}{os.getpid()}"
-        staging.mkdir()
+        staging = _staging_folder(real)
         _STAGED[staging] = real
         try:
             try:
@@ -138,13 +137,36 @@ def committed_folder(out: Path | str, command: str):
 OUTPUTS_FILE = ".fingerexo.outputs.json"     # per command, what its last committed run wrote in the folder
 
 
+def _sibling(real: Path, kind: str) -> Path:
+    """Where a staging (or previous-contents) folder of ``real`` goes: beside it, or inside it where it has
+    no parent of its own to hold one (``--out .``)."""
+    resolved = real.resolve()
+    if resolved.parent == resolved or real.name in ("", ".", ".."):
+        return real / f".fingerexo{kind}{os.getpid()}"
+    return real.parent / f".{real.name}{kind}{os.getpid()}"
+
+
+def _staging_folder(real: Path) -> Path:
+    """A fresh staging folder for ``real`` (a killed run's left over is removed first: we hold the lock)."""
+    for where, pattern in ((real.parent, f".{real.name}{STAGING}*"), (real, f".fingerexo{STAGING}*")):
+        for stale in where.glob(pattern):
+            shutil.rmtree(stale, ignore_errors=True)
+    staging = _sibling(real, STAGING)
+    try:
+        staging.mkdir()
+    except PermissionError:                  # a parent that takes no new folder: stage inside
+        staging = real / f".fingerexo{STAGING}{os.getpid()}"
+        staging.mkdir()
+    return staging
+
+
 def _swap_in(staging: Path, real: Path, command: str) -> None:
     """Replace ``command``'s last outputs in ``real`` with ``staging``'s: the entries its last committed
     run wrote (``OUTPUTS_FILE``) and those this run writes move to a sibling, the new ones in, then the
     old ones are deleted; a failure while moving in puts the old ones back. Anything else in the folder
     (another command's outputs, ``plot`` beside a ``run``; a user's own files, ``--out data/`` beside
     the measured trials) is left as it is."""
-    previous = real.parent / f".{real.name}{PREVIOUS}{os.getpid()}"
+    previous = staging.parent / (staging.name.replace(STAGING, PREVIOUS))      # beside the staging folder
     shutil.rmtree(previous, ignore_errors=True)
     previous.mkdir()
     record = real / OUTPUTS_FILE

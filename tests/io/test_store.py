@@ -103,3 +103,30 @@ def test_a_manifest_written_inside_names_the_committed_paths(tmp_path):
     body = json.loads((out / "member" / "manifest.json").read_text())
     assert body["spec"]["model"] == str(out / "models" / "m.xml") and body["study"] == str(out / "member" / "s.yaml")
     assert (out / "models" / "m.xml").is_file()
+
+
+def test_a_folder_without_a_parent_to_stage_beside_stages_inside_itself(tmp_path, monkeypatch):
+    """``--out .`` and a parent that takes no new folder: the staging folder is a hidden one inside, which
+    the commit does not count as an output, and which is gone afterwards."""
+    from pathlib import Path
+
+    out = tmp_path / "here"
+    out.mkdir()
+    (out / "mine.txt").write_text("user")
+    monkeypatch.chdir(out)
+    with committed_folder(Path("."), "test") as folder:
+        assert folder.parent == Path(".")
+        write_text(folder / "report.json", "dot")
+    real_mkdir = Path.mkdir
+
+    def mkdir(self, *args, **kwargs):
+        if self.parent == tmp_path and ".staging-" in self.name:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_mkdir(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    with committed_folder(out, "test") as folder:
+        assert folder.parent == out
+        write_text(folder / "report.json", "read-only parent")
+    assert _snapshot(out) == {"mine.txt": b"user", "report.json": b"read-only parent"}
+    assert not [p for p in out.iterdir() if ".staging-" in p.name or ".previous-" in p.name]
