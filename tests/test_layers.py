@@ -141,3 +141,28 @@ def test_every_module_has_a_docstring(module):
     if MODULES[module].name == "__init__.py" and not tree.body:
         pytest.skip("empty package marker")
     assert ast.get_docstring(tree), f"{module} has no module docstring"
+
+
+def test_what_crosses_from_the_workflows_into_the_model_layer_is_typed_there():
+    """The effects read the discrepancy workflow's screening context: every ``ctx`` parameter of the model
+    layer is typed with the Protocol the model layer owns (``ScreenInputs``), and the workflow's
+    ``ScreenContext`` satisfies it (an untyped upward seam, which the import rules cannot see, is a failure)."""
+    untyped = []
+    for path in sorted((PACKAGE / "model").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for arg in node.args.args + node.args.kwonlyargs:
+                    if arg.arg == "ctx" and not (isinstance(arg.annotation, ast.Name)
+                                                 and arg.annotation.id == "ScreenInputs"):
+                        untyped.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name}")
+    assert not untyped, untyped
+    import numpy as np
+
+    from fingerexo_cli.model.effects import ScreenInputs
+    from fingerexo_cli.workflows.diagnose.matrix import rig_model
+    from fingerexo_cli.workflows.diagnose.screen import ScreenContext
+
+    model = rig_model()
+    ctx = ScreenContext(model, [], np.zeros((1, model.nq)), np.zeros((1, model.nv)), np.zeros((1, model.nv)),
+                        np.zeros((1, 0)), {})
+    assert isinstance(ctx, ScreenInputs)

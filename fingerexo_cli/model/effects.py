@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
@@ -170,6 +171,28 @@ class Plan:
         return self.tendon_mu + -np.expm1(-a), self.tendon_mu + np.expm1(a)
 
 
+@runtime_checkable
+class ScreenInputs(Protocol):
+    """What an effect reads from the screening of the measured trials (the seam between this layer and
+    the discrepancy workflow, whose ``ScreenContext`` provides it): the model, its exotendons, the
+    trials' states and measured tensions, the inverse-dynamics residual, and the derivatives screening
+    computes on request."""
+
+    model: mujoco.MjModel
+    exotendons: list[str]
+    qpos: np.ndarray            # (samples, nq)
+    qvel: np.ndarray            # (samples, nv)
+    qacc: np.ndarray            # (samples, nv)
+    tension: np.ndarray         # (samples, n_exo), measured
+    tendon_jac: np.ndarray      # (samples, n_exo, nv)
+    residual: np.ndarray        # (samples, nv)
+
+    def angle_sensitivity(self, joint: str) -> np.ndarray: ...
+    def mass_regressor(self, body: str) -> np.ndarray: ...
+    def force_change(self, edited: mujoco.MjModel) -> np.ndarray: ...
+    def muscle_passive(self, muscle: str) -> np.ndarray: ...
+
+
 class Effect(ABC):
     name = "effect"
     kind = "joint"            # joint | exo_joint | exotendon | body | muscle | channel
@@ -215,17 +238,17 @@ class Effect(ABC):
         """Values of the shape parameters tried in screening (one empty dict when there are none)."""
         return [{}]
 
-    def regressors(self, ctx, location: str, shape: dict[str, float]) -> np.ndarray | None:
+    def regressors(self, ctx: ScreenInputs, location: str, shape: dict[str, float]) -> np.ndarray | None:
         """tau_eff per linear parameter: (n_linear, n_samples, nv), from the screening context."""
         return None
 
-    def offset(self, ctx, location: str, shape: dict[str, float]) -> np.ndarray | None:
+    def offset(self, ctx: ScreenInputs, location: str, shape: dict[str, float]) -> np.ndarray | None:
         """A part of tau_eff that does not scale with the linear parameters (n_samples, nv)."""
         return None
 
     tau_by_edit = False       # True: tau is the inverse-dynamics force of the edited model (no regressors)
 
-    def tau(self, ctx, location: str, p: dict[str, float]) -> np.ndarray:
+    def tau(self, ctx: ScreenInputs, location: str, p: dict[str, float]) -> np.ndarray:
         """tau_eff (n_samples, nv) at parameters ``p``: the regressors times the linear parameters, plus
         the offset (what a named effect takes off the inverse-dynamics residual); for an effect that is
         an edit of the model (``tau_by_edit``), the nominal F less the edited model's F."""
@@ -314,7 +337,7 @@ class NonlinearPassiveStiffness(Effect):
     def shape_grid(self):
         return [{"width_rad": w} for w in (0.2, 0.35, 0.6)]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         lo, hi = m.jnt_range[named(m).joint(location)]
         q = ctx.qpos[:, _qadr(m, location)]
@@ -356,7 +379,7 @@ class NonlinearPassiveStiffnessCubic(Effect):
         plan.cu_rest.append(float(m.qpos_spring[_qadr(m, location)]))
         plan.cu_k3.append(p["k3_Nm_per_rad3"])
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         q = ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)]
         out = np.zeros((1, len(q), m.nv))
@@ -395,7 +418,7 @@ class JointDamping(Effect):
     def shape_grid(self):
         return [{"exponent": n} for n in (0.5, 1.0)]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         v = ctx.qvel[:, _dof(m, location)]
         out = np.zeros((1, len(v), m.nv))
@@ -420,7 +443,7 @@ class CoulombFriction(Effect):
     def install(self, plan, location, p):
         plan.model.dof_frictionloss[_dof(plan.model, location)] += p["f_Nm"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         v = ctx.qvel[:, _dof(m, location)]
         out = np.zeros((1, len(v), m.nv))
@@ -457,7 +480,7 @@ class CoulombFrictionStribeck(Effect):
         plan.st_static.append(p["f_Nm"] * p["ratio"])
         plan.st_speed.append(p["v_s_rad_s"])
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return LIBRARY["coulomb_friction"].regressors(ctx, location, shape)
 
     def curve(self, p, grid, model, location):
@@ -481,7 +504,7 @@ class TendonFriction(Effect):
     def install(self, plan, location, p):
         plan.tendon_mu[plan.exotendons.index(location)] += p["mu"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         i = ctx.exotendons.index(location)
         speed = np.einsum("sv,sv->s", ctx.tendon_jac[:, i], ctx.qvel)
         force = -ctx.tension[:, i] * np.tanh(speed / TENDON_SMOOTHING_M_S)      # along the tendon
@@ -512,7 +535,7 @@ class TendonFrictionCapstan(Effect):
     def install(self, plan, location, p):
         plan.tendon_wrap[plan.exotendons.index(location)] += p["mu_wrap"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return LIBRARY["tendon_friction"].regressors(ctx, location, shape)
 
     def curve(self, p, grid, model, location):
@@ -538,12 +561,12 @@ class CableSlack(Effect):
     def shape_grid(self):
         return [{"slack_N": s} for s in (0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5)]
 
-    def offset(self, ctx, location, shape):
+    def offset(self, ctx: ScreenInputs, location, shape):
         i = ctx.exotendons.index(location)
         lost = np.minimum(ctx.tension[:, i], shape["slack_N"])       # tension no longer reaching the finger
         return lost[:, None] * ctx.tendon_jac[:, i]                    # -J^T (T_eff - T) = +J^T lost
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return np.zeros((0, len(ctx.qpos), ctx.model.nv))
 
     def curve(self, p, grid, model, location):
@@ -568,12 +591,12 @@ class CableSlackSmooth(Effect):
     def install(self, plan, location, p):
         plan.slack_smooth_N[plan.exotendons.index(location)] += p["slack_N"]
 
-    def offset(self, ctx, location, shape):
+    def offset(self, ctx: ScreenInputs, location, shape):
         i = ctx.exotendons.index(location)
         lost = lost_to_slack_N(ctx.tension[:, i], 0.0, shape["slack_N"])
         return lost[:, None] * ctx.tendon_jac[:, i]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return np.zeros((0, len(ctx.qpos), ctx.model.nv))
 
     def curve(self, p, grid, model, location):
@@ -593,7 +616,7 @@ class ActuatorInertia(Effect):
     def install(self, plan, location, p):
         plan.model.dof_armature[_dof(plan.model, location)] += p["inertia_kgm2"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         out = np.zeros((1, len(ctx.qpos), m.nv))
         out[0, :, _dof(m, location)] = -ctx.qacc[:, _dof(m, location)]
@@ -619,7 +642,7 @@ class InterfaceCompliance(Effect):
         m = plan.model
         m.jnt_stiffness[named(m).joint(location)] += p["k_Nm_per_rad"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         out = np.zeros((1, len(ctx.qpos), m.nv))
         out[0, :, _dof(m, location)] = -(ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)])
@@ -656,7 +679,7 @@ class InterfaceComplianceDeadband(Effect):
         plan.db_k.append(p["k_Nm_per_rad"])
         plan.db_play.append(p["play_rad"])
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         x = ctx.qpos[:, _qadr(m, location)] - m.qpos_spring[_qadr(m, location)]
         out = np.zeros((1, len(x), m.nv))
@@ -683,7 +706,7 @@ class JointOffset(ConstantEffect):
         m = plan.model
         m.qpos_spring[_qadr(m, location)] += p["delta_rad"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         m = ctx.model
         out = np.zeros((1, len(ctx.qpos), m.nv))
         out[0, :, _dof(m, location)] = m.jnt_stiffness[named(m).joint(location)]
@@ -705,10 +728,10 @@ class SegmentMass(ConstantEffect):
         m.body_mass[b] *= p["scale"]
         m.body_inertia[b] *= p["scale"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return ctx.mass_regressor(location)[None]        # tau_eff = (scale - 1) R: coefficient = scale
 
-    def offset(self, ctx, location, shape):
+    def offset(self, ctx: ScreenInputs, location, shape):
         return -ctx.mass_regressor(location)
 
 
@@ -760,7 +783,7 @@ class SensorOffset(ConstantEffect):
     def install(self, plan, location, p):
         plan.sensor_offset_rad[location] = plan.sensor_offset_rad.get(location, 0.0) + p["offset_rad"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return ctx.angle_sensitivity(location)[None]    # measured q = true q + offset: r ~ dF/dq offset
 
 
@@ -780,7 +803,7 @@ class SensorOffsetGain(Effect):
         plan.sensor_offset_rad[location] = plan.sensor_offset_rad.get(location, 0.0) + p["offset_rad"]
         plan.sensor_gain[location] = plan.sensor_gain.get(location, 0.0) + p["gain"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         sensitivity = ctx.angle_sensitivity(location)
         q = ctx.qpos[:, _qadr(ctx.model, location)]
         return np.stack([sensitivity, sensitivity * q[:, None]])   # the reading's error b + g q ~ dF/dq (b + g q)
@@ -815,10 +838,10 @@ class PassiveMuscleScale(ConstantEffect):
         a = named(m).actuator(location)
         m.actuator_biasprm[a, 7] *= p["scale"]
 
-    def regressors(self, ctx, location, shape):
+    def regressors(self, ctx: ScreenInputs, location, shape):
         return ctx.muscle_passive(location)[None]       # tau_eff = (scale - 1) Q_p: coefficient = scale
 
-    def offset(self, ctx, location, shape):
+    def offset(self, ctx: ScreenInputs, location, shape):
         return -ctx.muscle_passive(location)
 
     def curve(self, p, grid, model, location):
