@@ -12,25 +12,22 @@ import json
 import time
 from pathlib import Path
 
-import matplotlib
 import mujoco
 import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from fingerexo_cli.errors import DataError  # noqa: E402
-from fingerexo_cli.io.measured import MeasuredTrial, read_measured  # noqa: E402
-from fingerexo_cli.io.store import committed_folder, final_path, save_figure, write_text  # noqa: E402
-from fingerexo_cli.model.augment import listed_effects, write_augmented  # noqa: E402
-from fingerexo_cli.model.build import load_model  # noqa: E402
-from fingerexo_cli.model.effects import make_plan  # noqa: E402
-from fingerexo_cli.workflows.diagnose.ambiguity import alternatives  # noqa: E402
-from fingerexo_cli.workflows.diagnose.transmission import fit_transmission  # noqa: E402
-from fingerexo_cli.names import EXOTENDONS  # noqa: E402
-from fingerexo_cli.workflows.diagnose.identify import EXPLAINED_FACTOR, Diagnosis, diagnose  # noqa: E402
-from fingerexo_cli.workflows.diagnose.replay import replay_measured  # noqa: E402
-from fingerexo_cli.workflows.diagnose.where import where  # noqa: E402
+from fingerexo_cli.errors import DataError
+from fingerexo_cli.io.measured import MeasuredTrial, read_measured
+from fingerexo_cli.io.store import committed_folder, final_path, write_text
+from fingerexo_cli.model.augment import listed_effects, write_augmented
+from fingerexo_cli.model.build import load_model
+from fingerexo_cli.model.effects import make_plan
+from fingerexo_cli.workflows.diagnose.ambiguity import alternatives
+from fingerexo_cli.workflows.diagnose.transmission import fit_transmission
+from fingerexo_cli.names import EXOTENDONS
+from fingerexo_cli.workflows.diagnose.identify import EXPLAINED_FACTOR, Diagnosis, diagnose
+from fingerexo_cli.workflows.diagnose.replay import replay_measured
+from fingerexo_cli.workflows.diagnose.where import where
+from fingerexo_cli.viz.diagnosis_plots import plot_report
 
 from fingerexo_cli.model.index import named
 
@@ -137,23 +134,3 @@ def verdict_of(report: dict) -> dict:
               + f" after {named}: no effect of the library closes it")
     return {"verdict": "partial", "explained_factor": EXPLAINED_FACTOR, "unexplained": unexplained,
             "verdict_reason": reason}
-
-
-def plot_report(trial: MeasuredTrial, nominal: dict, augmented: dict, outputs: list[str], report: dict,
-                path: Path) -> Path:
-    fig, axes = plt.subplots(len(outputs), 1, figsize=(9, 1.7 * len(outputs) + 0.8), sharex=True)
-    axes = np.atleast_1d(axes)
-    for ax, j in zip(axes, outputs):
-        ax.plot(trial.time_s, np.rad2deg(trial.angle_rad[j]), color="0.6", lw=2.5, label="measured")
-        ax.plot(trial.time_s, np.rad2deg(nominal[j]), color="tab:red", lw=1, label="nominal model")
-        ax.plot(trial.time_s, np.rad2deg(augmented[j]), color="tab:blue", lw=1, ls="--", label="augmented model")
-        ax.set_ylabel(f"{j} (deg)")
-    axes[0].legend(loc="upper right", ncol=3, fontsize=8)
-    axes[-1].set_xlabel("time (s)")
-    named = ", ".join(f"{e['name']} at {e['location']}" for e in report["effect"]) or "none"
-    fig.suptitle(f"{trial.path.name}: named {named}; gap {np.rad2deg(report['gap_before']):.2f} -> "
-                 f"{np.rad2deg(report['gap_after']):.2f} deg RMS", fontsize=10)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
-    return path
