@@ -162,7 +162,7 @@ def refine_jointly(model, exotendons, base: list[EffectInstance], starts: list[E
     return Candidate(fitted, sds[-1], sse, n, n_base + k, held_r, held_rms, int(fit.nfev)), sds
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Diagnosis:
     outputs: list[str]
     effects: list[EffectInstance]
@@ -250,10 +250,12 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
         ctx.residual = residual_backup
         pool.close() if finished else pool.kill()
     chosen = path.chosen
-    return Diagnosis(outputs, chosen, path.chosen_sd, nominal, path.current, path.table, path.runner_up,
-                     path.distinguishable, path.steps, {"screen": t_screen, "total": time.perf_counter() - t_start},
-                     sigma, noise.as_dict(),
-                     [f for f in path.forms if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
+    return Diagnosis(outputs=outputs, effects=chosen, sd=path.chosen_sd, nominal=nominal, final=path.current,
+                     candidates=path.table, runner_up=path.runner_up, distinguishable=path.distinguishable,
+                     steps=path.steps, timing_s={"screen": t_screen, "total": time.perf_counter() - t_start},
+                     noise_sd_rad=sigma, noise=noise.as_dict(),
+                     forms=[f for f in path.forms
+                            if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
 
 
 @dataclass
