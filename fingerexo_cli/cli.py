@@ -45,20 +45,41 @@ def root(version: bool = typer.Option(False, "--version", callback=_print_versio
     sys.unraisablehook = _deliver_swallowed_interrupt
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, _interrupt)
 
 
 _TERMINATED: list[int] = []
+_STOPPING: list[bool] = []          # set by _stopped: the one line is out, the exit code decided
+_SIGNALLED: list[int] = []          # a Ctrl-C or SIGTERM reached this process: the command is stopping
+
+
+def _interrupt(signum, frame):
+    """Python's Ctrl-C (KeyboardInterrupt), remembered: one that lands inside a C extension's import
+    comes out as ``ImportError: initialization failed``, which is then the stop, not a crash."""
+    _SIGNALLED.append(signum)
+    raise KeyboardInterrupt
 
 
 def _terminate(signum, frame):
     """SIGTERM (a scheduler's stop, ``kill``) stops a command as Ctrl-C does (a sweep flushes what
     finished; files are whole), and the command exits 143 instead of 130."""
     _TERMINATED.append(signum)
+    _SIGNALLED.append(signum)
     signal.raise_signal(signal.SIGINT)
 
 
 def _stopped(command: str, detail: str) -> typer.Exit:
-    """The one line and the exit code of a stopped command: 130 after Ctrl-C, 143 after SIGTERM."""
+    """The one line and the exit code of a stopped command: 130 after Ctrl-C, 143 after SIGTERM. The
+    command is stopping: a straggler signal (a second one from the process group, a deferred Ctrl-C
+    re-delivered, the re-delivery timer of a swallowed one) must not turn the exit into a kill by SIGINT."""
+    _STOPPING.append(True)
+    if threading.current_thread() is threading.main_thread():
+        if hasattr(signal, "setitimer"):
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     word, code = ("terminated", 143) if _TERMINATED else ("interrupted", 130)
     err_console.print(f"{word}: {detail}", markup=False, highlight=False, soft_wrap=True)
     return typer.Exit(code=code)
@@ -67,6 +88,8 @@ def _stopped(command: str, detail: str) -> typer.Exit:
 def _deliver_swallowed_interrupt(unraisable) -> None:
     """A Ctrl-C that lands in a finaliser or weakref callback is printed and dropped by Python; deliver it
     again to the main thread, so that every Ctrl-C stops the command."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _STOPPING:
+        return                          # the command is already stopping (an exit handler caught the signal)
     if isinstance(unraisable.exc_value, KeyboardInterrupt) and hasattr(signal, "setitimer"):
         signal.signal(signal.SIGALRM, _raise_interrupt)
         signal.setitimer(signal.ITIMER_REAL, 0.01)     # again in 10 ms, from wherever the program then is
@@ -91,6 +114,12 @@ def clean_errors(fn):
             raise typer.Exit(code=2)
         except KeyboardInterrupt:
             command = fn.__name__.replace("_", "-")
+            raise _stopped(command, f"fingerexo {command} stopped; files it finished are kept, none is "
+                                    "half-written")
+        except Exception:
+            if not _SIGNALLED:
+                raise
+            command = fn.__name__.replace("_", "-")     # the stop, surfacing as another error (an import it cut)
             raise _stopped(command, f"fingerexo {command} stopped; files it finished are kept, none is "
                                     "half-written")
     return wrapper
