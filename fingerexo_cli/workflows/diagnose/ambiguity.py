@@ -26,6 +26,7 @@ DEPENDS_ON = {
     "actuator_inertia": "the joint's acceleration",
     "segment_mass": "the acceleration and the posture (gravity)",
 }
+CABLE = ("tendon_friction", "cable_slack")     # families a load cell on the cable tells apart
 
 
 def alternatives(steps: list[dict]) -> list[dict]:
@@ -58,5 +59,3 @@ def to_tell_apart(a: dict, b: dict) -> str:
         return (f"the motion repeated at another speed and amplitude: {fa}'s force depends on {da}, {fb}'s on {db}")
     return f"a trial over more of {a['location']}'s range, at more than one speed: both depend on {da}"
 
-
-CABLE = ("tendon_friction", "cable_slack")
