@@ -80,9 +80,26 @@ def _stopped(command: str, detail: str) -> typer.Exit:
             signal.signal(signal.SIGALRM, signal.SIG_IGN)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+    _forget_unhandled_interrupt()
     word, code = ("terminated", 143) if _TERMINATED else ("interrupted", 130)
     err_console.print(f"{word}: {detail}", markup=False, highlight=False, soft_wrap=True)
     return typer.Exit(code=code)
+
+
+def _forget_unhandled_interrupt() -> None:
+    """Clear CPython's "unhandled Ctrl-C" flag, which makes the interpreter end the process by SIGINT at exit
+    whatever exit code it was given (``Py_RunMain``). A KeyboardInterrupt that leaves code run through the
+    C API's ``PyRun_String`` sets it, and MuJoCo's bindings (``mujoco._callbacks``, the one installed
+    extension that calls it) run Python source so as they are imported: a Ctrl-C that cut that import made
+    a stopped sweep exit -2 after its one line (the flag read at the stop was set in each of the 4 of 40
+    such runs, clear in the 36 that exited 130). The stop has handled that Ctrl-C; an empty statement run
+    the same way clears the flag (every such run resets it first)."""
+    try:
+        import ctypes
+
+        ctypes.pythonapi.PyRun_SimpleString(b"pass")
+    except (ImportError, AttributeError, OSError):     # an interpreter without CPython's C API
+        pass
 
 
 def _deliver_swallowed_interrupt(unraisable) -> None:

@@ -154,9 +154,6 @@ def _signal_a_sweep(tmp_path, signum, code, word, to_group: bool):
 SIGNALS = [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
 
 
-@pytest.mark.xfail(strict=False, reason="a known gap (closing note): now and then the command's exit is a kill by "
-                   "SIGINT after its one line (returncode -2, also with the signal to the command alone), or a "
-                   "starting child prints a KeyboardInterrupt traceback")
 @pytest.mark.parametrize("signum, code, word", SIGNALS, ids=["ctrl-c", "sigterm"])
 def test_a_signal_to_the_whole_process_group_at_any_moment_of_a_sweep_stops_it_in_one_line(signum, code, word,
                                                                                          tmp_path):
@@ -182,3 +179,25 @@ def test_sigterm_stops_a_run_as_ctrl_c_does_with_exit_143(tmp_path):
     assert "Traceback" not in stderr and lines and lines[-1].startswith("terminated: fingerexo run stopped"), stderr
     assert not (out / HOLDER_FILE).exists()
     assert not [p for p in tmp_path.iterdir() if ".staging-" in p.name], "the staging folder was left"
+
+
+def test_a_stop_clears_the_interpreters_unhandled_ctrl_c_flag(capfd):
+    """A KeyboardInterrupt out of code run through ``PyRun_String`` (MuJoCo's bindings do, as they are
+    imported) sets CPython's flag that ends the process by SIGINT at exit, whatever its exit code: the
+    stop clears it. The flag is a CPython 3.11 symbol (in ``_PyRuntime`` from 3.12)."""
+    import ctypes
+
+    from fingerexo_cli.cli import _forget_unhandled_interrupt
+
+    try:
+        flag = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt")
+    except (AttributeError, ValueError):
+        pytest.skip("this interpreter keeps the flag where ctypes cannot read it (CPython 3.12+)")
+    try:
+        ctypes.pythonapi.PyRun_SimpleString(b"raise KeyboardInterrupt")
+        assert flag.value == 1, "a KeyboardInterrupt out of PyRun_String no longer sets the flag"
+        _forget_unhandled_interrupt()
+        assert flag.value == 0
+    finally:
+        flag.value = 0                 # this test process must not end by SIGINT
+    capfd.readouterr()
