@@ -615,6 +615,7 @@ def calibrate(config: Path = typer.Argument(..., help="calibration YAML: an opti
     console.print(f"{len(summary.rows)} evaluations in {summary.wall_s:.1f} s -> {out} (topology {topology})",
                   markup=False, highlight=False)
     if summary.interrupted:
+        _forget_unhandled_interrupt()
         raise typer.Exit(code=143 if _TERMINATED else 130)
     if apply:
         try:
@@ -692,6 +693,7 @@ def sensitivity(config: Path = typer.Argument(..., help="sensitivity YAML (trial
     console.print(f"{summary.n_points} points ({counts}), {summary.n_evaluations} evaluations in "
                   f"{summary.wall_s:.1f} s -> {out}", markup=False, highlight=False, soft_wrap=True)
     if summary.interrupted:
+        _forget_unhandled_interrupt()
         raise typer.Exit(code=143 if _TERMINATED else 130)
 
 
