@@ -38,8 +38,9 @@ TARGETS = {
     "pathology": ("fingerexo_cli/config/pathology.py", ["tests/config/test_pathology.py", "tests/test_registries.py"],
                   0.90),
     "loop": ("fingerexo_cli/sim/cmc/loop.py", ["tests/sim/cmc/test_loop.py"], 0.75),
-    "effects": ("fingerexo_cli/model/effects.py", ["tests/model/test_effect_physics.py", "tests/model/test_effects.py"],
-                None),
+    **{f"effects_{part}": (f"fingerexo_cli/model/effects/{part}.py",
+                           ["tests/model/test_effect_physics.py", "tests/model/test_effects.py"], None)
+       for part in ("plan", "joint", "cable")},
 }
 
 

@@ -111,30 +111,32 @@ class PassiveEffects:
             return
         plan: Plan = make_plan(copy.copy(model), exotendons, effects)   # only the per-step parts are used
         self.model = model
-        self.pd = [np.array(x) for x in (plan.pd_dof, plan.pd_coef, plan.pd_exp)]
+        dof, _, c, n = plan.power_damping_arrays()
+        self.pd = (dof, c, n)
+        self.stribeck_dofs = plan.stribeck_dofs
         self.exo_act = np.array([named(model).actuator(e) for e in exotendons], dtype=int)
         self.exo_tendon = model.actuator_trnid[self.exo_act, 0]
-        self.plan, self.mu, self.slack = plan, plan.tendon_mu + plan.tendon_wrap, plan.slack_N
+        self.plan, self.cables = plan, plan.cables
         self.jac = np.zeros((model.ntendon, model.nv))
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if m is not self.model and m.nv != self.model.nv:
             return
-        plan = self.plan
+        plan, cables = self.plan, self.cables
         if plan.has_passive_moments:
             plan.add_passive_moments(d.qpos, d.qfrc_passive)
-        if plan.st_dof:
-            m.dof_frictionloss[plan.st_dof] = plan.stribeck_frictionloss(d.qvel[plan.st_dof])
+        if self.stribeck_dofs.size:
+            m.dof_frictionloss[self.stribeck_dofs] = plan.stribeck_frictionloss(d.qvel[self.stribeck_dofs])
         pdof, c, n = self.pd
         if pdof.size:
-            v = d.qvel[pdof.astype(int)]
-            d.qfrc_passive[pdof.astype(int)] -= c * np.sign(v) * np.abs(v) ** n
-        if np.any(self.mu) or np.any(self.slack) or np.any(plan.slack_smooth_N):
+            v = d.qvel[pdof]
+            d.qfrc_passive[pdof] -= c * np.sign(v) * np.abs(v) ** n
+        if cables.rub or cables.slack:
             tension = np.maximum(-d.actuator_force[self.exo_act], 0.0)
-            m.tendon_frictionloss[self.exo_tendon] = self.plan.tendon_friction_N(tension, d.ten_velocity[self.exo_tendon])
-            if np.any(self.slack) or np.any(plan.slack_smooth_N):
+            m.tendon_frictionloss[self.exo_tendon] = cables.friction_N(tension, d.ten_velocity[self.exo_tendon])
+            if cables.slack:
                 mujoco.mju_sparse2dense(self.jac, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
-                d.qfrc_passive += plan.lost_N(tension) @ self.jac[self.exo_tendon]
+                d.qfrc_passive += cables.lost_N(tension) @ self.jac[self.exo_tendon]
 
     def __enter__(self):
         if self.active:

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import contextlib
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from fingerexo_cli.model.effects import MIN_SPEED_RAD_S, Plan, lost_to_slack_N
+from fingerexo_cli.model.effects import MIN_SPEED_RAD_S, CableLosses, Plan, lost_to_slack_N
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.index import named
 
@@ -113,7 +113,7 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     data = mujoco.MjData(m)
     joints = outputs or named(m).joint_names
     for joint, values in trial.angle_rad.items():
-        data.qpos[named(m).qpos(joint)] = plan.from_sensor(joint, values[0])
+        data.qpos[named(m).qpos(joint)] = plan.sensors.from_sensor(joint, values[0])
     names = list(trial.tension_N)
     tendon = np.array([named(m).tendon_of(e) for e in names], dtype=int)
     cable_ids = np.array([named(m).actuator(e) for e in names], dtype=int)
@@ -126,14 +126,14 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     measured = np.array([trial.finger_tension_N.get(e, trial.tension_N[e]) for e in names])
     index = [plan.exotendons.index(e) if e in plan.exotendons and e not in trial.finger_tension_N else -1
              for e in names]
-    slack = np.array([[plan.slack_N[i], plan.slack_smooth_N[i]] if i >= 0 else [0.0, 0.0] for i in index]).reshape(-1, 2)
+    slack = np.array([[plan.cables.slack_N[i], plan.cables.slack_smooth_N[i]] if i >= 0 else [0.0, 0.0] for i in index]).reshape(-1, 2)
     pulled = np.array([np.interp(sim_t, trial.time_s, row) for row in measured]).reshape(len(names), n_steps)
     tension = (pulled - lost_to_slack_N(pulled, slack[:, :1], slack[:, 1:])).T
-    mu = np.array([plan.tendon_mu[i] if i >= 0 else 0.0 for i in index])
-    wrap = np.array([plan.tendon_wrap[i] if i >= 0 else 0.0 for i in index])
+    mu = np.array([plan.cables.mu[i] if i >= 0 else 0.0 for i in index])
+    wrap = np.array([plan.cables.wrap[i] if i >= 0 else 0.0 for i in index])
     rubbing = (mu > 0) | (wrap > 0)
     friction_tendons, friction_cols = tendon[rubbing], np.nonzero(rubbing)[0]
-    rub = Plan(model=m, exotendons=[names[c] for c in friction_cols], tendon_mu=mu[rubbing], tendon_wrap=wrap[rubbing])
+    rub = CableLosses(mu[rubbing], wrap[rubbing], np.zeros(len(friction_cols)), np.zeros(len(friction_cols)))
     excitation = (np.array([np.interp(sim_t, trial.time_s, trial.excitation[n]) for n in trial.excitation]).T
                   if muscle_ids.size else np.zeros((n_steps, 0)))
     if muscle_ids.size:
@@ -158,7 +158,7 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
     finite = np.all(np.isfinite(sim_q))
     for i, j in enumerate(joints):
         q = np.interp(trial.time_s, sim_t, sim_q[:, i]) if finite else np.full(len(trial.time_s), np.nan)
-        angles[j] = plan.to_sensor(j, q)
+        angles[j] = plan.sensors.to_sensor(j, q)
         velocities[j] = np.interp(trial.time_s, sim_t, sim_v[:, i]) if finite else np.full(len(trial.time_s), np.nan)
     delivered = {e: np.interp(trial.time_s, sim_t, sim_delivered[:, i]) for i, e in enumerate(names)}
     return Replay(trial.time_s.copy(), angles, velocities, delivered)
@@ -182,35 +182,34 @@ def _scalar_passive_terms(plan: Plan) -> tuple[list[tuple], list[tuple]] | None:
     (dof, qadr, rest, k, play), for the loop to compute with Python floats (and one ``np.exp`` call): the
     numbers of :meth:`Plan.add_passive_moments`. None where a cubic term or two terms on one dof need the
     general formula."""
-    dofs = list(plan.nl_dof) + list(plan.db_dof)
-    if plan.cu_dof or len(set(dofs)) < len(dofs):
+    dofs = [t.dof for t in plan.exponential_moments] + [t.dof for t in plan.dead_band_moments]
+    if plan.cubic_moments or len(set(dofs)) < len(dofs):
         return None
-    return (list(zip(plan.nl_dof, plan.nl_qadr, plan.nl_lo, plan.nl_hi, plan.nl_k_ext, plan.nl_k_flex, plan.nl_width)),
-            list(zip(plan.db_dof, plan.db_qadr, plan.db_rest, plan.db_k, plan.db_play)))
+    return ([astuple(t) for t in plan.exponential_moments], [astuple(t) for t in plan.dead_band_moments])
 
 
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
              dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
-             rub: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             rub: CableLosses) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The replay step by step, for the plans whose effects act on the state each step. Passive moments of
     the angles are set before the step (the acceleration stage reads them); a friction level (Stribeck,
     tendon), from the step's velocities after it, for the constraints the next step makes (its
     ``frictionloss`` is read where the position stage builds them); a power-law damping, set from the
     state's speeds between the velocity stage (whose passive force reads the last step's value) and the
     integration, splits the step (``mj_step1``, set, ``mj_step2``). The loop does per step only what
-    changes (the numbers of :meth:`Plan.add_passive_moments` and :meth:`Plan.tendon_friction_N`, in fewer
+    changes (the numbers of :meth:`Plan.add_passive_moments` and :meth:`CableLosses.friction_N`, in fewer
     calls)."""
     m = plan.model
     n_steps = len(ctrl)
-    pd_dof, pd_base = np.array(plan.pd_dof, dtype=int), np.array(plan.pd_base)
-    pd_c, pd_n = np.array(plan.pd_coef), np.array(plan.pd_exp) - 1.0
+    pd_dof, pd_base, pd_c, pd_exponent = plan.power_damping_arrays()
+    pd_n = pd_exponent - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
-    st_dof = np.array(plan.st_dof, dtype=int)
+    st_dof = plan.stribeck_dofs
     split = has_pd
     scalar_terms = _scalar_passive_terms(plan) if has_nl else None
     double_exponentials, dead_bands = scalar_terms or ([], [])
     exps = np.empty(2)
-    reeled_in, drawn_out = rub.tendon_friction_factors()
+    reeled_in, drawn_out = rub.friction_factors()
     col_of_tendon: dict[int, int] = {}
     for col, t in enumerate(tendon):
         col_of_tendon.setdefault(int(t), col)

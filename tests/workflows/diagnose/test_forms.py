@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fingerexo_cli.model.effects import LIBRARY, EffectInstance, Plan, family_of, forms_of, make_plan
+from fingerexo_cli.model.effects import LIBRARY, CableLosses, EffectInstance, family_of, forms_of, make_plan
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.workflows.diagnose import identify
 from fingerexo_cli.workflows.diagnose.identify import diagnose
@@ -43,12 +43,12 @@ def test_the_capstan_friction_law_and_its_linear_limit(model):
     while the finger draws the cable out (T (e^a - 1)); for small a both are the linear form's a T."""
     plan = make_plan(model, EXO, [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.6})])
     tension, speed = np.array([0.0, 10.0, 0.0]), np.array([0.0, -0.01, 0.0])
-    np.testing.assert_allclose(plan.tendon_friction_N(tension, speed)[1], 10.0 * (1 - np.exp(-0.6)))
-    np.testing.assert_allclose(plan.tendon_friction_N(tension, -speed)[1], 10.0 * (np.exp(0.6) - 1))
-    small = Plan(model, EXO, tendon_wrap=np.array([0.0, 1e-4, 0.0]))
-    linear = Plan(model, EXO, tendon_mu=np.array([0.0, 1e-4, 0.0]))
+    np.testing.assert_allclose(plan.cables.friction_N(tension, speed)[1], 10.0 * (1 - np.exp(-0.6)))
+    np.testing.assert_allclose(plan.cables.friction_N(tension, -speed)[1], 10.0 * (np.exp(0.6) - 1))
+    small = CableLosses(mu=np.zeros(3), wrap=np.array([0.0, 1e-4, 0.0]), slack_N=np.zeros(3), slack_smooth_N=np.zeros(3))
+    linear = CableLosses(mu=np.array([0.0, 1e-4, 0.0]), wrap=np.zeros(3), slack_N=np.zeros(3), slack_smooth_N=np.zeros(3))
     for v in (speed, -speed):
-        np.testing.assert_allclose(small.tendon_friction_N(tension, v), linear.tendon_friction_N(tension, v), rtol=1e-4)
+        np.testing.assert_allclose(small.friction_N(tension, v), linear.friction_N(tension, v), rtol=1e-4)
     assert family_of("tendon_friction_capstan") == "tendon_friction"
     assert forms_of("tendon_friction") == ["tendon_friction", "tendon_friction_capstan"]
     assert forms_of("coulomb_friction") == ["coulomb_friction", "coulomb_friction_stribeck"]

@@ -42,11 +42,11 @@ def test_tendon_friction_follows_the_capstan_equation_in_both_directions(model, 
     plan = make_plan(model, EXO, [effect])
     i = EXO.index("TFP")
     tension = np.array([0.0, 2.0, 0.0])
-    reel_in = plan.tendon_friction_N(tension, np.array([0.0, -0.01, 0.0]))[i]
-    draw_out = plan.tendon_friction_N(tension, np.array([0.0, 0.01, 0.0]))[i]
+    reel_in = plan.cables.friction_N(tension, np.array([0.0, -0.01, 0.0]))[i]
+    draw_out = plan.cables.friction_N(tension, np.array([0.0, 0.01, 0.0]))[i]
     if effect.name == "tendon_friction":
         assert reel_in == pytest.approx(0.6) and draw_out == pytest.approx(0.6)
     else:
         assert reel_in == pytest.approx(2.0 * (1 - np.exp(-0.4)))
         assert draw_out == pytest.approx(2.0 * (np.exp(0.4) - 1))
-    assert plan.tendon_friction_N(tension, np.array([0.01, 0.01, 0.01]))[[0, 2]].tolist() == [0.0, 0.0]
+    assert plan.cables.friction_N(tension, np.array([0.01, 0.01, 0.01]))[[0, 2]].tolist() == [0.0, 0.0]
