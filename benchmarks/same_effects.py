@@ -8,14 +8,21 @@ tau_eff, and the replay of the first trial on the model with the effect installe
     python benchmarks/same_effects.py OUT.npz             # on each revision
     python benchmarks/same_effects.py --compare BEFORE.npz AFTER.npz
 
-Used to show that a refactor of ``fingerexo_cli/model/effects/`` changed no number (the matrix's
-verdicts follow from these: trials, screening, replays); exits 1 and names the differences otherwise.
+``--with-diagnose``: also one whole ``fingerexo diagnose`` (the default model, tendon friction in the
+capstan form at TFP and Coulomb friction at DIP hidden, two fitting trials and one held out, 6 s, 0.2 deg):
+its report, less timings and file paths, compared as well (about a minute on 2 cores).
+
+Used to show that a refactor of ``fingerexo_cli/model/effects/`` or of the diagnosis' stages changed no
+number (the matrix's verdicts follow from these); exits 1 and names the differences otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -52,6 +59,38 @@ def record() -> dict[str, np.ndarray]:
     return out
 
 
+def _without_run_details(x):
+    """A report less what differs between runs of the same numbers: timings and file paths."""
+    if isinstance(x, dict):
+        return {k: _without_run_details(v) for k, v in x.items()
+                if k not in ("elapsed_s", "timing_s", "measured", "holdout", "model_augmented")}
+    if isinstance(x, list):
+        return [_without_run_details(v) for v in x]
+    return x
+
+
+def record_diagnose() -> dict[str, np.ndarray]:
+    from fingerexo_cli.io.measured import write_measured
+    from fingerexo_cli.model.build import load_model
+    from fingerexo_cli.model.effects import EffectInstance
+    from fingerexo_cli.workflows.diagnose.run import run_diagnose
+    from fingerexo_cli.workflows.diagnose.synth import synthesize
+
+    model_path = Path(__file__).resolve().parents[1] / "models" / "finger_exo.xml"
+    model = load_model(model_path)
+    hidden = [EffectInstance("tendon_friction_capstan", "TFP", {"mu_wrap": 0.6}),
+              EffectInstance("coulomb_friction", "dip", {"f_Nm": 0.004})]
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for seed in (1, 2, 3):
+            path = Path(tmp) / f"t{seed}.csv"
+            write_measured(path, synthesize(model, EXO, duration_s=6.0, noise_deg=0.2, seed=seed, effects=hidden))
+            paths.append(path)
+        report = run_diagnose(model_path, paths[:2], paths[2:], Path(tmp) / "diagnosis", workers=2)
+    print(f"diagnose: {report['verdict']}", flush=True)
+    return {"diagnose/report": np.array(json.dumps(_without_run_details(report), sort_keys=True, default=float))}
+
+
 def compare(before: str, after: str) -> list[str]:
     a, b = np.load(before), np.load(after)
     out = []
@@ -71,6 +110,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+")
     parser.add_argument("--compare", action="store_true")
+    parser.add_argument("--with-diagnose", action="store_true", help="also one whole diagnosis")
     args = parser.parse_args()
     if args.compare:
         diffs = compare(*args.paths)
@@ -79,7 +119,7 @@ def main() -> int:
         for line in diffs[:20]:
             print("  " + line)
         return 1 if diffs else 0
-    np.savez(args.paths[0], **record())
+    np.savez(args.paths[0], **record(), **(record_diagnose() if args.with_diagnose else {}))
     return 0
 
 

@@ -166,3 +166,18 @@ def test_what_crosses_from_the_workflows_into_the_model_layer_is_typed_there():
     ctx = ScreenContext(model, [], np.zeros((1, model.nq)), np.zeros((1, model.nv)), np.zeros((1, model.nv)),
                         np.zeros((1, 0)), {})
     assert isinstance(ctx, ScreenInputs)
+
+
+MAX_MODULE_LINES = 600
+LONG_OK = {"fingerexo_cli/cli.py"}      # the thin CLI: one short function per command, each over the library
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_every_library_module_stays_small(module):
+    """Small modules that each own one thing: none of the library over MAX_MODULE_LINES lines (the
+    discrepancy workflow's stages included; the CLI's command table is the one exception)."""
+    path = MODULES[module]
+    if str(path.relative_to(PACKAGE.parent)) in LONG_OK:
+        pytest.skip("the CLI's command table")
+    n = len(path.read_text().splitlines())
+    assert n <= MAX_MODULE_LINES, f"{path.relative_to(PACKAGE.parent)}: {n} lines"

@@ -22,8 +22,9 @@ from scipy.signal import savgol_filter
 from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.effects import EffectInstance, family_of
 from fingerexo_cli.model.generate import exo_model_text
-from fingerexo_cli.workflows.diagnose.identify import diagnose, residuals
-from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
+from fingerexo_cli.workflows.diagnose.evaluate import residuals
+from fingerexo_cli.workflows.diagnose.identify import diagnose
+from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 

@@ -180,9 +180,11 @@ class ScreenResult:
         return EffectInstance(self.name, self.location, dict(self.parameters))
 
 
-def screen_candidate(ctx: ScreenContext, effect: Effect, location: str) -> ScreenResult:
+def screen_candidate(ctx: ScreenContext, effect: Effect, location: str,
+                     residual: np.ndarray | None = None) -> ScreenResult:
+    """One effect at one location fitted to ``residual`` (by default the context's: the nominal model's)."""
     w = ctx.weight.ravel()
-    r = ctx.residual.ravel() * w
+    r = (ctx.residual if residual is None else residual).ravel() * w
     sse0 = float(r @ r)
     linear = [p for p in effect.params if not p.shape]
     best = None
@@ -208,11 +210,12 @@ def screen_candidate(ctx: ScreenContext, effect: Effect, location: str) -> Scree
     return best
 
 
-def screen(ctx: ScreenContext, effects: list[str] | None = None) -> list[ScreenResult]:
-    """Every effect at every location, best (lowest residual) first."""
+def screen(ctx: ScreenContext, effects: list[str] | None = None, residual: np.ndarray | None = None) -> list[ScreenResult]:
+    """Every effect at every location fitted to ``residual`` (by default the context's, the nominal
+    model's; a diagnosis passes what the effects it has named leave), best (lowest residual) first."""
     results = []
     for name in effects or [n for n, e in LIBRARY.items() if e.screened]:
         effect = LIBRARY[name]
         for location in effect.locations(ctx.model, ctx.exotendons):
-            results.append(screen_candidate(ctx, effect, location))
+            results.append(screen_candidate(ctx, effect, location, residual))
     return sorted(results, key=lambda r: r.sse)

@@ -1,13 +1,19 @@
-"""Where simulation and measurement disagree: the residual per output channel and where it concentrates
-(angle range, flexion vs extension, part of the trial), and whether it is noise (whiteness of the
-residual, its cross-correlation with the inputs, as in system identification: Ljung 1999, §16.6)."""
+"""The locate stage of a diagnosis, where simulation and measurement disagree: the residual per output
+channel and where it concentrates (angle range, flexion vs extension, part of the trial), and whether it
+is noise (whiteness of the residual, its cross-correlation with the inputs, as in system identification:
+Ljung 1999, §16.6)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import mujoco
 import numpy as np
 from scipy.signal import savgol_filter
 
 from fingerexo_cli.io.measured import MeasuredTrial
+from fingerexo_cli.model.effects import EffectInstance, make_plan
+from fingerexo_cli.workflows.diagnose.replay import replay_measured
 
 MAX_LAG = 25                 # samples (0.25 s at 100 Hz)
 BAND = 1.96                  # 95 % band of a white residual's autocorrelation: +-1.96/sqrt(N)
@@ -68,3 +74,34 @@ def where(trials: list[MeasuredTrial], simulated: list[dict[str, np.ndarray]], o
         "white": bool(w["whiteness_fraction_outside_band"] < 0.2),
     }
     return {"channels": report, "concentrates": summary}
+
+
+def shared_outputs(trials: list[MeasuredTrial]) -> list[str]:
+    """The angle channels every trial measures, in the first trial's order."""
+    return sorted(set.intersection(*(set(t.angle_rad) for t in trials)), key=list(trials[0].angle_rad).index)
+
+
+def simulate(model: mujoco.MjModel, exotendons: list[str], effects: list[EffectInstance],
+             trials: list[MeasuredTrial], outputs: list[str]) -> list[dict[str, np.ndarray]]:
+    """Each trial's simulated angles (sensor readings) on ``model`` with ``effects`` installed."""
+    plan = make_plan(model, exotendons, effects)
+    return [replay_measured(plan, t, exotendons, outputs).angle_rad for t in trials]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Located:
+    """The locate stage's output: the nominal model's replays of the judged trials and where they miss."""
+    judged: list[MeasuredTrial]
+    judged_on: str
+    outputs: list[str]
+    nominal: list[dict[str, np.ndarray]]
+    where: dict
+
+
+def locate(model: mujoco.MjModel, exotendons: list[str], known: list[EffectInstance], fit: list[MeasuredTrial],
+           held: list[MeasuredTrial], outputs: list[str]) -> Located:
+    """Where the model (with its ``known`` effects) and the judged trials disagree (:func:`.where.where`)."""
+    judged = held or fit
+    nominal = simulate(model, exotendons, known, judged, outputs)
+    return Located(judged=judged, judged_on="held-out trials" if held else "fitting trials (no --holdout given)",
+                   outputs=outputs, nominal=nominal, where=where(judged, nominal, outputs))

@@ -6,7 +6,7 @@ import pytest
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.evaluate import Evaluator, residuals, residuals_and_rms
-from fingerexo_cli.workflows.diagnose.identify import refine, refine_jointly
+from fingerexo_cli.workflows.diagnose.fit import refine, refine_jointly
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.workflows.diagnose.matrix import rig_model
 

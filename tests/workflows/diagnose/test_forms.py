@@ -15,12 +15,13 @@ import pytest
 
 from fingerexo_cli.model.effects import LIBRARY, CableLosses, EffectInstance, family_of, forms_of, make_plan
 from fingerexo_cli.batch.executors import JobPool
-from fingerexo_cli.workflows.diagnose import identify
+from fingerexo_cli.workflows.diagnose import identify, selection
 from fingerexo_cli.workflows.diagnose.identify import diagnose
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
 from fingerexo_cli.workflows.diagnose.screen import context_from_trials
 from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR
 from fingerexo_cli.workflows.diagnose.synth import synthesize
+from fingerexo_cli.workflows.diagnose.where import shared_outputs
 from fingerexo_cli.workflows.diagnose.matrix import rig_model
 
 EXO = ["TFD", "TFP", "TE"]
@@ -108,14 +109,18 @@ def _named_path(model, hidden, named, noise_deg=0.2, duration_s=DURATION_S):
     (not fitted: the values a proxy took in the matrix), for the steps after the greedy ones."""
     fit = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=s, effects=hidden) for s in (11, 12)]
     held = [synthesize(model, EXO, duration_s, noise_deg=noise_deg, seed=13, effects=hidden)]
-    outputs = identify._outputs(fit + held)
+    outputs = shared_outputs(fit + held)
     ctx = context_from_trials(model, fit, EXO)
     noise = estimate_noise(identify.residuals(model, EXO, [], held, outputs), len(held[0].time_s), 100.0)
-    st = identify._Setting(model, EXO, [], ctx, fit, held, outputs, True, noise, set(), None, 4)
+    st = identify.Setting(model=model, exotendons=EXO, base=[], ctx=ctx, residual=ctx.residual, fit_trials=fit,
+                          heldout_trials=held, outputs=outputs, use_heldout=True, noise=noise, load_cells=set(),
+                          effects=None, n_refine=4)
     r_fit = identify.residuals(model, EXO, named, fit, outputs, identify.FIT_STRIDE)
     current = identify.Candidate(list(named), {}, float(r_fit @ r_fit), len(r_fit), 0,
                                  *identify.residuals_and_rms(model, EXO, named, held, outputs))
-    path = identify._Path(list(named), [{} for _ in named], current, [], [], [])
+    left = ctx.residual - sum(LIBRARY[e.name].tau(ctx, e.location, LIBRARY[e.name].defaults() | e.parameters)
+                              for e in named)
+    path = identify.Path(list(named), [{} for _ in named], current, left, [], [], [])
     return st, path
 
 
@@ -131,7 +136,7 @@ def test_a_form_chosen_while_the_other_effect_was_missing_is_chosen_again(model)
     before = path.current.heldout_mse
     pool = JobPool(2, max_jobs=4)
     try:
-        identify._reselect_forms(identify.Evaluator(model, EXO, st.fit_trials, st.heldout_trials, st.outputs, pool),
+        identify.reselect_forms(identify.Evaluator(model, EXO, st.fit_trials, st.heldout_trials, st.outputs, pool),
                                  st, path)
     finally:
         pool.close()
@@ -139,7 +144,7 @@ def test_a_form_chosen_while_the_other_effect_was_missing_is_chosen_again(model)
     assert friction.name == "tendon_friction" and friction.parameters["mu"] == pytest.approx(0.3, rel=0.1)
     assert {s["location"] for s in path.steps if s["step"] == "form reselection"} == {"TFP", "exo_mid"}
     assert path.current.heldout_mse < before
-    assert identify._explained(path.current, st.noise.sd, True), path.current.heldout_rms
+    assert selection.explained(path.current, st.noise.sd, True), path.current.heldout_rms
 
 
 def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
@@ -152,12 +157,11 @@ def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
               EffectInstance("joint_offset", "pip", {"delta_rad": 0.15})]
     proxy = EffectInstance("nonlinear_passive_stiffness", "pip", {"k_ext_Nm": 0.0037, "k_flex_Nm": 0.0, "width_rad": 1.0})
     st, path = _named_path(model, hidden, [proxy, EffectInstance("interface_compliance", "exo_mid", {"k_Nm_per_rad": 0.023})])
-    assert not identify._explained(path.current, st.noise.sd, True)       # the proxy leaves a gap
-    start_residual = st.ctx.residual
+    assert not selection.explained(path.current, st.noise.sd, True)       # the proxy leaves a gap
     pool = JobPool(2, max_jobs=4)
     try:
         ev = identify.Evaluator(model, EXO, st.fit_trials, st.heldout_trials, st.outputs, pool)
-        swapped = identify._swap_effects(ev, st, path, start_residual)
+        swapped = identify.swap_effects(ev, st, path)
     finally:
         pool.close()
     assert swapped
@@ -166,7 +170,7 @@ def test_a_proxy_named_first_is_swapped_for_the_effect_it_stands_for(model):
     assert named["joint_offset"].location == "pip"
     assert named["joint_offset"].parameters["delta_rad"] == pytest.approx(0.15, rel=0.1)
     assert named["interface_compliance"].parameters["k_Nm_per_rad"] == pytest.approx(0.03, rel=0.1)
-    assert identify._explained(path.current, st.noise.sd, True), path.current.heldout_rms
+    assert selection.explained(path.current, st.noise.sd, True), path.current.heldout_rms
     [swap] = [s for s in path.steps if s["step"] == "swap" and s["kept"]]
     assert swap["replaced"]["name"] == "nonlinear_passive_stiffness" and swap["runner_up"]["z_behind"] > 0
 
@@ -179,8 +183,8 @@ def test_a_nested_form_at_its_base_value_is_reported_as_the_simpler_form(name, b
     effect = LIBRARY[name]
     at_base = {p.name: base.get(p.name, p.typical) for p in effect.params}
     nudged = {k: v + (2e-4 * (p.hi - p.lo) if k in base else 0.0) for (k, v), p in zip(at_base.items(), effect.params)}
-    simpler = identify._simplest(EffectInstance(name, "loc", nudged), {})
+    simpler = selection.simplest(EffectInstance(name, "loc", nudged), {})
     family = family_of(name)
     assert simpler.name == family and set(simpler.parameters) == {p.name for p in LIBRARY[family].params}
     away = {k: v + (0.2 * (p.hi - p.lo) if k in base else 0.0) for (k, v), p in zip(at_base.items(), effect.params)}
-    assert identify._simplest(EffectInstance(name, "loc", away), {k: 0.01 * abs(v) for k, v in away.items()}).name == name
+    assert selection.simplest(EffectInstance(name, "loc", away), {k: 0.01 * abs(v) for k, v in away.items()}).name == name
