@@ -45,9 +45,7 @@ holds), so qacc = A^-1 f - A^-1 J^T (J A^-1 J^T)^-1 (J A^-1 f - a_ref): affine i
 constant part uses MuJoCo's soft form, (J A^-1 J^T + R) with R = ``efc_R``, so that the coupling's own
 compliance and stabilisation are those the simulation applies; the actuators' columns the exact one.
 
-Activation dynamics (MuJoCo ``muscle``: tau = tau_act (0.5 + 1.5 a) rising, tau_deact / (0.5 + 1.5 a)
-falling; ``filter``: tau = dynprm[0]) are inverted over one control interval of N Euler steps of dt,
-with tau frozen at the interval's start: a_T = u + (a_0 - u) (1 - dt/tau)^N.
+Activation dynamics over a control interval: :mod:`.activation`.
 """
 
 from __future__ import annotations
@@ -61,7 +59,6 @@ from scipy.linalg.lapack import dgesv as _dgesv
 
 VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
 POSITION_STEP = 1e-6   # rad (or m) for the stiffness finite differences
-ACTIVATION_CHUNK = 2   # steps over which the activation time constant is held (then refreshed)
 
 
 class Linearizer:
@@ -347,96 +344,3 @@ def without_tendons(model: mujoco.MjModel, dropped: np.ndarray) -> mujoco.MjMode
     reduced = copy.copy(model)
     reduced.tendon_num[np.asarray(dropped, bool)] = 0
     return reduced
-
-
-class ActivationDynamics:
-    """Reachable activations over one interval and the excitations that reach them."""
-
-    def __init__(self, model: mujoco.MjModel, actuator_ids: np.ndarray, interval_s: float):
-        self.ids = np.asarray(actuator_ids, dtype=int)
-        self.dt = float(model.opt.timestep)
-        self.n_steps = max(1, int(round(interval_s / self.dt)))
-        dyntype = model.actuator_dyntype[self.ids]
-        self.has_state = dyntype != int(mujoco.mjtDyn.mjDYN_NONE)
-        self.is_muscle = dyntype == int(mujoco.mjtDyn.mjDYN_MUSCLE)
-        self.tau_rise = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 0], model.actuator_dynprm[self.ids, 0])
-        self.tau_fall = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 1], model.actuator_dynprm[self.ids, 0])
-        self.act_index = np.where(self.has_state, model.actuator_actadr[self.ids] + model.actuator_actnum[self.ids] - 1, -1)
-        self._chunks = [min(ACTIVATION_CHUNK, self.n_steps - i) for i in range(0, self.n_steps, ACTIVATION_CHUNK)]
-        self._dt_rise = self.dt / np.maximum(self.tau_rise, 1e-9)
-        self._dt_fall = self.dt / np.maximum(self.tau_fall, 1e-9)
-        # tau's activation factor 0.5 + 1.5 a (muscles) or 1 (filters) as s0 + s1 a
-        self._s0 = np.where(self.is_muscle, 0.5, 1.0)
-        self._s1 = np.where(self.is_muscle, 1.5, 0.0)
-        # With every per-step rate below 1 (dt < tau / 2 rising, dt < tau_deact / 2 falling for muscles)
-        # the Euler factor 1 - rate never needs its floor at 0 and an activation inside [0, 1] stays there.
-        s_max = np.where(self.is_muscle, 2.0, 1.0)
-        s_min = np.where(self.is_muscle, 0.5, 1.0)
-        self._rates_below_one = bool(np.all(self._dt_rise / s_min < 1.0) and np.all(self._dt_fall * s_max < 1.0))
-
-    def current(self, data: mujoco.MjData) -> np.ndarray:
-        """Current activation (or the last control, for actuators without a state)."""
-        a0 = np.where(self.has_state, data.act[np.maximum(self.act_index, 0)] if data.act.size else 0.0,
-                      data.ctrl[self.ids])
-        return a0
-
-    def final_activation(self, a0: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Activation after the interval with constant excitation ``u`` (rows of ``u`` are evaluated
-        together): MuJoCo's Euler recursion of its activation dynamics, step by step, since tau
-        depends on the activation as it rises or falls."""
-        u_free = u                                  # an actuator without a state: its control, any range
-        u = np.minimum(np.maximum(u, 0.0), 1.0)
-        a = np.empty(u.shape)
-        a[...] = a0
-        # With u constant the activation moves monotonically towards it and never crosses it (the
-        # Euler factor is in [0, 1]), so whether it rises or falls is settled at the start; tau is
-        # refreshed every CHUNK steps, within a chunk the recursion is exact.
-        rising = u > a
-        k_rise = np.where(rising, self._dt_rise, 0.0)
-        k_fall = np.where(rising, 0.0, self._dt_fall)
-        # inside [0, 1] (and rates below 1) the activation cannot leave [0, 1]: no clipping needed
-        clip = not (self._rates_below_one and a.min() >= 0.0 and a.max() <= 1.0)
-        d = a - u
-        s, t = np.empty(u.shape), np.empty(u.shape)
-        for steps in self._chunks:
-            if clip:
-                np.minimum(np.maximum(a, 0.0), 1.0, out=s)
-                np.multiply(s, self._s1, out=s)
-            else:
-                np.multiply(a, self._s1, out=s)
-            s += self._s0                                   # tau factor: 0.5 + 1.5 a, or 1
-            np.divide(k_rise, s, out=t)
-            s *= k_fall
-            t += s                                          # rate: dt/tau_rise/s or dt/tau_fall*s
-            np.subtract(1.0, t, out=t)
-            if clip:
-                np.maximum(t, 0.0, out=t)
-            d *= t**steps
-            np.add(u, d, out=a)
-            np.subtract(a, u, out=d)
-        return np.where(self.has_state, a, u_free)
-
-    def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = np.empty((2, len(u_lo)))
-        u[0] = u_lo
-        u[1] = u_hi
-        lo, hi = self.final_activation(a0, u)
-        return np.minimum(lo, hi), np.maximum(lo, hi)
-
-    def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
-        """Excitation whose final activation is ``a_target``: the first-order solution with tau at the
-        interval's mean activation, then one secant step on the exact recursion."""
-        a_mid = np.minimum(np.maximum(0.5 * (a0 + a_target), 0.0), 1.0)
-        scale = self._s0 + self._s1 * a_mid                              # 0.5 + 1.5 a, or 1
-        rate = np.where(a_target > a0, self._dt_rise / scale, self._dt_fall * scale)
-        gain = 1.0 - np.maximum(1.0 - rate, 0.0) ** self.n_steps       # d a_T / d u, first order
-        gain = np.maximum(gain, 1e-12)
-        u0 = (a_target - a0 * (1.0 - gain)) / gain
-        probe = np.empty((2, len(u0)))
-        probe[0] = u0
-        np.add(u0, 1e-3, out=probe[1])
-        reached = self.final_activation(a0, probe)
-        slope = np.maximum((reached[1] - reached[0]) / 1e-3, 1e-6)
-        u = u0 + (a_target - reached[0]) / slope
-        u = np.minimum(np.maximum(u, u_lo), u_hi)
-        return np.where(self.has_state, u, np.minimum(np.maximum(a_target, u_lo), u_hi))

@@ -24,7 +24,8 @@ from fingerexo_cli.control import SensorReadings
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.model.build import BuiltModel
 from fingerexo_cli.names import EXO_JOINT_OF, FINGER_JOINTS
-from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
+from fingerexo_cli.sim.cmc.activation import ActivationDynamics
+from fingerexo_cli.sim.cmc.dynamics import Linearizer
 from fingerexo_cli.sim.reference import Reference
 
 

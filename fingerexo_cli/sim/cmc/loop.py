@@ -26,7 +26,8 @@ from fingerexo_cli.config.trial import CMCSettings
 from fingerexo_cli.errors import SpecError
 from fingerexo_cli.model.augment import PassiveEffects
 from fingerexo_cli.model.build import BuiltModel
-from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
+from fingerexo_cli.sim.cmc.activation import ActivationDynamics
+from fingerexo_cli.sim.cmc.dynamics import Linearizer
 from fingerexo_cli.sim.cmc.hooks import ControllerInLoop, DeviceHook, NoDevice
 from fingerexo_cli.sim.cmc.qp import DaqpQP, QpsolversQP, TrackingQP, make_qp
 from fingerexo_cli.sim.reference import Reference

@@ -4,7 +4,7 @@ import mujoco
 import pytest
 import numpy as np
 
-from fingerexo_cli.sim.cmc.dynamics import ActivationDynamics, Linearizer
+from fingerexo_cli.sim.cmc.dynamics import Linearizer
 from tests.conftest import MODELS
 
 
@@ -50,23 +50,6 @@ def test_interval_linearisation_predicts_the_mean_acceleration_better_than_insta
         actual = (data.qvel - v0) / 0.01
         errors[horizon] = np.linalg.norm(predicted - actual) / np.linalg.norm(actual)
     assert errors[0.01] < 1.0 and errors[0.01] < 0.2 * errors[0.0]
-
-
-def test_activation_inversion_reaches_target_activation():
-    model = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
-    ids = np.arange(model.nu)
-    dyn = ActivationDynamics(model, ids, 0.01)
-    data = mujoco.MjData(model)
-    data.act[:] = 0.2
-    lo, hi = dyn.reachable(np.full(model.nu, 0.2), np.zeros(model.nu), np.ones(model.nu))
-    assert np.all(lo < 0.2) and np.all(hi > 0.2) and np.all(hi < 1.0)
-    share = np.array([0.9, -0.8, 0.0, 0.5, -0.3, 0.7, -0.95])
-    target = np.where(share > 0, 0.2 + share * (hi - 0.2), 0.2 - share * (lo - 0.2))
-    u = dyn.excitation(dyn.current(data), target, np.zeros(model.nu), np.ones(model.nu))
-    data.ctrl[:] = u
-    for _ in range(10):
-        mujoco.mj_step(model, data)
-    np.testing.assert_allclose(data.act, target, atol=0.01)   # <= 2 % of the largest change
 
 
 TWO_FINGERS = """
