@@ -15,8 +15,8 @@ Accuracy: every QP of each config's trial is recorded and solved again by each s
 gives the largest difference in any QP variable (activation, reserve torque) from OSQP run to 1e-12
 with polishing (at 1e-10 OSQP itself is off by 1e-3 in one of the finger trial's QPs).
 
-Targets: <= 0.05 s wall per simulated second for the finger on a 2-core machine; the hand at <= 2x the
-finger's wall time per simulated second.
+Targets (printed beside the measured ratios, all from the same run): the loop within 1.5x its own
+MuJoCo stepping + QP time (its floor); the hand at <= 1.5x the finger's wall time per simulated second.
 """
 
 from __future__ import annotations
@@ -121,11 +121,12 @@ def main() -> None:
 
     row("wall s per simulated s", lambda r, p: r["wall"] / r["sim_s"], ".4f")
     base = {s: best[(configs[0], s)]["wall"] / best[(configs[0], s)]["sim_s"] for s in solvers}
-    row(f"x {configs[0].stem} with the same solver", lambda r, p: r["wall"] / r["sim_s"] / base[p[1]], ".2f")
+    row(f"x {configs[0].stem}, same solver (hand: target <= 1.5)", lambda r, p: r["wall"] / r["sim_s"] / base[p[1]], ".2f")
     row(f"x {configs[0].stem}/{solvers[0]}", lambda r, p: r["wall"] / r["sim_s"] / base[solvers[0]], ".2f")
     for k, part in enumerate(("MuJoCo (mj_step1/2)", "QP", "linearisation", "rest of the loop")):
         row(f"  share in {part}", lambda r, p, k=k: r["timing"][k] / r["wall"], ".1%")
     row("  QP time per control step (ms)", lambda r, p: 1e3 * r["timing"][1] / r["steps"], ".3f")
+    row("loop / its MuJoCo + QP floor (target <= 1.5)", lambda r, p: r["wall"] / (r["timing"][0] + r["timing"][1]), ".2f")
     row("worst joint RMS tracking error (deg)", lambda r, p: max(r["rms"].values()), ".3f")
     print(f"\nQP accuracy: largest |x - OSQP at 1e-12| over each trial's QPs (x: activations, reserve torques)")
     print(f"{'solver':20s}" + "".join(f"{c.stem + f' ({len(recorded[c][0])} QPs)':>28s}" for c in configs))

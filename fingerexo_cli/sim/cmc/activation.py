@@ -142,6 +142,7 @@ class ActivationDynamics:
         self.tau_rise = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 0], model.actuator_dynprm[self.ids, 0])
         self.tau_fall = np.where(self.is_muscle, model.actuator_dynprm[self.ids, 1], model.actuator_dynprm[self.ids, 0])
         self.act_index = np.where(self.has_state, model.actuator_actadr[self.ids] + model.actuator_actnum[self.ids] - 1, -1)
+        self._act_read = np.maximum(self.act_index, 0)
         self._chunks = [min(ACTIVATION_CHUNK, self.n_steps - i) for i in range(0, self.n_steps, ACTIVATION_CHUNK)]
         self._dt_rise = self.dt / np.maximum(self.tau_rise, 1e-9)
         self._dt_fall = self.dt / np.maximum(self.tau_fall, 1e-9)
@@ -159,18 +160,18 @@ class ActivationDynamics:
 
     def current(self, data: mujoco.MjData) -> np.ndarray:
         """Current activation (or the last control, for actuators without a state)."""
-        a0 = np.where(self.has_state, data.act[np.maximum(self.act_index, 0)] if data.act.size else 0.0,
-                      data.ctrl[self.ids])
-        return a0
+        act = data.act
+        return np.where(self.has_state, act[self._act_read] if act.size else 0.0, data.ctrl[self.ids])
 
     def final_activation(self, a0: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Activation after the interval with constant excitation ``u`` (a vector, or rows evaluated
         together): the recursion of the module docstring, compiled."""
-        rows = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
+        rows = u if (isinstance(u, np.ndarray) and u.ndim == 2 and u.dtype == np.float64
+                     and u.flags.c_contiguous) else np.ascontiguousarray(np.atleast_2d(u), dtype=float)
         out = np.empty(rows.shape)
         _final_activation(np.ascontiguousarray(a0, dtype=float), rows, self._params, self._chunk_steps,
                           self._rates_below_one, out)
-        return out if np.ndim(u) == 2 else out[0]
+        return out if rows is u or np.ndim(u) == 2 else out[0]
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = np.empty((2, len(u_lo)))

@@ -83,6 +83,7 @@ class Linearizer:
                 self._reduced_base = np.zeros(model.nv)
         self.mass = np.zeros((model.nv, model.nv))
         self.damping = np.zeros((model.nv, model.nv))
+        self._diagonal = np.diag_indices(model.nv)
         self.dforce_dvel = np.zeros(model.nu)
         self._force_unit_dv = np.zeros(model.nu)
         self._vel_saved = np.zeros(model.nu)
@@ -155,7 +156,7 @@ class Linearizer:
             h = self.horizon_s
             mujoco.mj_fullM(m, data, self.mass)
             self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
-            self.damping[np.diag_indices(m.nv)] -= m.dof_damping
+            self.damping[self._diagonal] -= m.dof_damping
             self._stiffness(data, columns)
             lhs = self.mass - h * self.damping - h * h * self.stiffness
             self._frc[0] += h * (self.stiffness @ data.qvel)

@@ -232,7 +232,7 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
 
 def _failure(traj: Trajectory, k: int, data: mujoco.MjData, problem: Problem, cmc: CMCSettings) -> str | None:
     """Why the trial ends at interval ``k`` (non-finite state, tracking error past the limit), or None."""
-    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return f"state diverged (non-finite) at t = {data.time:.3f} s"
     err = np.abs(data.qpos[problem.qadr] - traj.q_ref[k])
     mask = problem.primary_mask
