@@ -24,7 +24,11 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
   hinges), a steady 1 N tone of FDPI; 0.2 and 1 deg (the right answer: ``partial`` or ``ambiguous``,
   never ``explained``);
 * (e) inputs: Coulomb friction or viscous damping at DIP beside the large passive stiffness at PIP, 0.4
-  deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly).
+  deg, with the multisine and with the staircase inputs (``synth --input``; right: both named exactly);
+* (f) clean data under noise of four colours, 0.4 deg each: white, low-passed at 5 Hz, AR(1) with
+  rho = 0.95 (slow: its corner near 0.8 Hz), and that AR(1) plus 0.2 deg of drift; ``--clean-seeds``
+  seeds each (right: the verdict ``none``; a ``partial`` with nothing named is a gap the noise model took
+  for more than noise). With ``--model`` it runs on that model (the default patient).
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
                                         [--first-pair K] [--clean-seeds N] [--cases LABEL ...] [--model MJCF]
@@ -62,6 +66,9 @@ SECOND_FORMS = {"tendon_friction_capstan": "TFP", "coulomb_friction_stribeck": "
                 "passive_muscle_shift": "FDPI"}
 POWER_LAW_DAMPING = EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 0.5})   # its second form
 COLOURED = dict(noise_deg=0.4, noise_cutoff_hz=5.0, drift_deg=0.2)
+CLEAN_NOISES = {"white": dict(noise_deg=0.4), "low-pass 5 Hz": dict(noise_deg=0.4, noise_cutoff_hz=5.0),
+                "AR(1) 0.95": dict(noise_deg=0.4, noise_ar1_rho=0.95),
+                "AR(1) 0.95 + 0.2 deg drift": dict(noise_deg=0.4, noise_ar1_rho=0.95, drift_deg=0.2)}
 
 
 def _right(r: dict, expect: str = "named") -> bool:
@@ -71,7 +78,7 @@ def _right(r: dict, expect: str = "named") -> bool:
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
                     effects: list[str] | None = None, first_pair: int = 0,
                     clean_seeds: int = 10, cases: list[str] | None = None,
-                    checkpoint=lambda out: None) -> dict[str, list[dict]]:
+                    checkpoint=lambda out: None, clean_model=None) -> dict[str, list[dict]]:
     """Blocks (a)-(e) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
     these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds;
     ``cases``: only the cases of blocks (b), (d) and (e) with these labels). ``checkpoint(out)`` after
@@ -135,6 +142,18 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 out["e"].append(r | {"case": label, "right": bool(r["named_exactly"])})
                 checkpoint(out)
                 bar.advance(task)
+    if "f" in blocks:
+        out["f"] = []
+        on = model if clean_model is None else clean_model
+        on_exo = exo if clean_model is None else exotendons_of(clean_model)
+        for kind, noise in CLEAN_NOISES.items():
+            for seed in range(clean_seeds):
+                r = run_matrix_case(on, on_exo, [], seeds=(700 + 3 * seed, 701 + 3 * seed), heldout_seed=702 + 3 * seed,
+                                    **noise)
+                out["f"].append(r | {"case": f"clean, {kind}, seed {seed}", "noise_kind": kind,
+                                     "right": r["verdict"] == "none", "clean": True})
+                checkpoint(out)
+                bar.advance(task)
     if "d" in blocks:
         out["d"] = []
         text = rig_text()                    # the extended blocks run on the rig
@@ -156,7 +175,8 @@ def block_tables(console, blocks: dict[str, list[dict]]) -> None:
     titles = {"a": "(a) second functional forms", "b": "(b) two effects at two locations",
               "c": "(c) coloured noise (0.4 deg low-passed at 5 Hz + 0.2 deg drift)",
               "d": "(d) outside the library (right: partial)",
-              "e": "(e) inputs: dry vs viscous friction beside a stronger stiffness, multisine vs staircase"}
+              "e": "(e) inputs: dry vs viscous friction beside a stronger stiffness, multisine vs staircase",
+              "f": "(f) clean data, noise of four colours (right: verdict none)"}
     for key, rows in blocks.items():
         table = Table(title=titles[key])
         for column in ("case", "named", "forms chosen", "verdict", "right", "s"):
@@ -171,6 +191,9 @@ def block_tables(console, blocks: dict[str, list[dict]]) -> None:
         line = f"{titles[key]}: right {sum(r['right'] for r in effects)}/{len(effects)}"
         if clean:
             line += f"; clean data: false positives {sum(not r['right'] for r in clean)}/{len(clean)}"
+            kinds = sorted({r["noise_kind"] for r in clean if "noise_kind" in r}, key=list(CLEAN_NOISES).index)
+            line += "".join(f"; {k}: none in {sum(r['right'] for r in clean if r.get('noise_kind') == k)}"
+                            f"/{sum(r.get('noise_kind') == k for r in clean)}" for k in kinds)
         line += f"; wall per case {max(r['wall_s'] for r in rows):.0f} s at most"
         console.print(line)
 
@@ -181,14 +204,15 @@ def main() -> None:
     parser.add_argument("--effects", nargs="*", default=None)
     parser.add_argument("--noise", nargs="*", type=float, default=None, help="noise levels, deg (default 0.2 1)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench_diagnose.json")
-    parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d, e (module docstring)")
+    parser.add_argument("--blocks", nargs="*", default=["base"], help="base, a, b, c, d, e, f (module docstring)")
     parser.add_argument("--pairs", type=int, default=None, help="block (b): N pairs (all by default)")
     parser.add_argument("--first-pair", type=int, default=0, help="block (b): start at this pair (0-based)")
     parser.add_argument("--clean-seeds", type=int, default=10, help="block (c): clean seeds (after its effects; "
                         "--effects with no names: the clean seeds alone)")
     parser.add_argument("--cases", nargs="*", default=None, help="blocks (b), (d), (e): only the cases with these "
                         "labels (as the tables print them)")
-    parser.add_argument("--model", type=Path, default=None, help="base matrix: this MJCF instead of the virtual rig")
+    parser.add_argument("--model", type=Path, default=None, help="base matrix and block (f): this MJCF instead of the "
+                        "virtual rig")
     parser.add_argument("--settle-s", type=float, default=0.0, help="base matrix: trials start at rest after this "
                         "settling (synth --settle-s; default 0: from the straight finger)")
     args = parser.parse_args()
@@ -202,8 +226,9 @@ def main() -> None:
 
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
+            clean_model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else None
             blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
-                                     args.first_pair, args.clean_seeds, args.cases, checkpoint)
+                                     args.first_pair, args.clean_seeds, args.cases, checkpoint, clean_model)
         block_tables(console, blocks)
         checkpoint(blocks)
         console.print(f"wrote {path}")

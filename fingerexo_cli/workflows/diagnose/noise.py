@@ -121,14 +121,18 @@ def gain_sd(noise: NoiseModel, r_b: np.ndarray, d: np.ndarray) -> float:
 
 
 def colored(rng: np.random.Generator, n: int, sd: float, rate_hz: float, cutoff_hz: float | None = None,
-            drift_sd: float = 0.0, drift_hz: float = 0.05) -> np.ndarray:
+            drift_sd: float = 0.0, drift_hz: float = 0.05, ar1_rho: float | None = None) -> np.ndarray:
     """Sensor noise for a synthetic trial: white Gaussian of SD ``sd``, low-pass filtered at
-    ``cutoff_hz`` (2nd-order Butterworth, rescaled to SD ``sd``: an encoder's filter), plus a slow drift of
-    SD ``drift_sd`` (a random walk low-passed at ``drift_hz``, rescaled)."""
+    ``cutoff_hz`` (2nd-order Butterworth, rescaled to SD ``sd``: an encoder's filter) or made an AR(1)
+    process x_k = rho x_(k-1) + e_k with ``ar1_rho`` (slow noise: rho = 0.95 at 100 Hz has its corner
+    near 0.8 Hz; rescaled to SD ``sd``), plus a slow drift of SD ``drift_sd`` (a random walk low-passed
+    at ``drift_hz``, rescaled)."""
     noise = rng.normal(0.0, 1.0, n)
     if cutoff_hz is not None:
         b, a = butter(2, cutoff_hz / (rate_hz / 2))
         noise = lfilter(b, a, noise)
+    elif ar1_rho is not None:
+        noise = lfilter([1.0], [1.0, -ar1_rho], noise)
     noise = sd * noise / max(float(np.std(noise)), 1e-300) if sd > 0 else np.zeros(n)
     if drift_sd > 0:
         walk = np.cumsum(rng.normal(0.0, 1.0, n))

@@ -88,14 +88,15 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
                path: Path | None = None, effects: list[EffectInstance] | None = None,
                noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
                load_cell_noise_N: float | None = None, input_delay_s: float = 0.0,
-               input_design: str = "multisine", settle_s: float = 0.0, noise_seed: int | None = None) -> MeasuredTrial:
+               input_design: str = "multisine", settle_s: float = 0.0, noise_seed: int | None = None,
+               noise_ar1_rho: float | None = None) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_seed`` (not None) draws the noise apart from the inputs: trials of one ``seed`` and different
     noise seeds repeat the same input, as a rig repeats a motion (the diagnosis reads the noise's size,
     of any colour, from their differences).
     ``noise_deg`` = 0 gives the noise-free truth for the same inputs (same ``seed``). The noise is white,
-    or low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter), plus a slow drift of SD
-    ``drift_deg`` (:func:`.noise.colored`). ``load_cell_noise_N`` (not None) adds the finger-side tension a
+    low-pass filtered at ``noise_cutoff_hz`` (an encoder's filter) or an AR(1) process (``noise_ar1_rho``:
+    slow noise), plus a slow drift of SD ``drift_deg`` (:func:`.noise.colored`). ``load_cell_noise_N`` (not None) adds the finger-side tension a
     load cell would read (``force_finger_<EXO>``: the tension that reached the finger in the simulation, after
     the hidden slack and friction, plus Gaussian noise of that SD). ``input_delay_s`` delays the tension that
     reaches the model behind the one recorded (a transport delay of the rig: an effect outside the
@@ -118,10 +119,10 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     noise, drift = np.deg2rad(noise_deg), np.deg2rad(drift_deg)
     if noise_seed is not None:
         rng = np.random.default_rng([seed, noise_seed])
-    if noise_cutoff_hz is None and drift == 0:
+    if noise_cutoff_hz is None and noise_ar1_rho is None and drift == 0:
         angles = {j: q + (rng.normal(0.0, noise, q.shape) if noise > 0 else 0.0) for j, q in simulated.angle_rad.items()}
     else:
-        angles = {j: q + colored(rng, len(q), noise, rate_hz, noise_cutoff_hz, drift)
+        angles = {j: q + colored(rng, len(q), noise, rate_hz, noise_cutoff_hz, drift, ar1_rho=noise_ar1_rho)
                   for j, q in simulated.angle_rad.items()}
     finger = {}
     if load_cell_noise_N is not None:       # what reached the finger in the simulation (slack and friction)
