@@ -88,3 +88,15 @@ def test_repeated_trials_give_the_noise_size_of_any_colour_drift_included():
     assert pairs == 1 and np.rad2deg(sd) == pytest.approx(truth, rel=0.15)
     assert N.from_repeats([a, other], joints) is None
     assert not np.allclose(a.angle_rad[joints[0]], b.angle_rad[joints[0]]), "the noise differs between repeats"
+
+
+def test_synthetic_ar1_noise_has_its_size_and_its_correlation():
+    """The AR(1) noise a synthetic trial can carry (slow noise, ``synth``'s and the matrix's): the SD asked
+    for and a lag-1 autocorrelation of rho."""
+    rng = np.random.default_rng(4)
+    x = N.colored(rng, 20000, SD, RATE_HZ, ar1_rho=0.95)
+    assert np.std(x) == pytest.approx(SD, rel=1e-9)
+    lag1 = float(np.corrcoef(x[1:], x[:-1])[0, 1])
+    assert lag1 == pytest.approx(0.95, abs=0.01)
+    white = N.colored(np.random.default_rng(4), 20000, SD, RATE_HZ)
+    assert abs(float(np.corrcoef(white[1:], white[:-1])[0, 1])) < 0.03
