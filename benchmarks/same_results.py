@@ -1,4 +1,4 @@
-"""Do two result folders hold the same results? Every metric column of ``metrics.parquet`` and every
+"""Do two result folders (of ``fingerexo sweep`` or ``fingerexo run``) hold the same results? Every metric column of ``metrics.parquet`` and every
 array of ``series.h5`` must be identical (bit for bit, NaN equal to NaN); timing columns are skipped.
 
     fingerexo sweep configs/smoke.yaml --out /tmp/before     # on the old revision
@@ -25,6 +25,13 @@ def _same(x, y) -> bool:
     return np.array_equal(x, y, equal_nan=x.dtype.kind in "fc" and y.dtype.kind in "fc")
 
 
+def _datasets(h5: h5py.File) -> list[str]:
+    """Every dataset's path in the file, at any depth."""
+    found: list[str] = []
+    h5.visititems(lambda name, item: found.append(name) if isinstance(item, h5py.Dataset) else None)
+    return found
+
+
 def differences(before: Path, after: Path, allow_new: bool = False) -> list[str]:
     a, b = pd.read_parquet(before / "metrics.parquet"), pd.read_parquet(after / "metrics.parquet")
     out = []
@@ -46,12 +53,12 @@ def differences(before: Path, after: Path, allow_new: bool = False) -> list[str]
         out.append("series.h5 present in one folder only")
     elif series_a.is_file():
         with h5py.File(series_a) as fa, h5py.File(series_b) as fb:
-            if sorted(fa) != sorted(fb):
-                out.append("series.h5 groups differ")
-            for group in sorted(set(fa) & set(fb)):
-                for name in sorted(set(fa[group]) | set(fb[group])):
-                    if name not in fa[group] or name not in fb[group] or not _same(fa[group][name][()], fb[group][name][()]):
-                        out.append(f"series.h5 {group}/{name}")
+            names_a, names_b = _datasets(fa), _datasets(fb)
+            if sorted(names_a) != sorted(names_b):
+                out.append("series.h5 datasets differ")
+            for name in sorted(set(names_a) & set(names_b)):      # a sweep's per-case groups, or one run's arrays
+                if not _same(fa[name][()], fb[name][()]):
+                    out.append(f"series.h5 {name}")
     return out
 
 
