@@ -125,12 +125,19 @@ def test_ctrl_c_stops_cleanly(command, tmp_path):
 
 
 def _signal_a_sweep(tmp_path, signum, code, word, to_group: bool):
-    for delay_s in (1.0, 2.5):
+    """The signal ``delay_s`` after the sweep holds its output folder (its imports done, its handlers in
+    place): at once (the forkserver and the workers starting) and while the cases run. Timed from the
+    start of the process instead, a loaded machine (the suite on two cores) can land it in the interpreter's
+    start-up, before any of the command's code runs, where Python itself ends the process."""
+    for delay_s in (0.0, 0.8):
         out = tmp_path / f"out_{delay_s}"
         process = subprocess.Popen([sys.executable, "-m", "fingerexo_cli.cli", "sweep", str(CONFIGS / "smoke.yaml"),
                                     "--out", str(out), "--workers", "2"], preexec_fn=_sigint_default,
                                    start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
+            deadline = time.monotonic() + 120
+            while not (out / HOLDER_FILE).is_file() and process.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.01)
             time.sleep(delay_s)
             family = [psutil.Process(process.pid), *psutil.Process(process.pid).children(recursive=True)]
             if to_group:
