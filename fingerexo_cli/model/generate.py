@@ -206,7 +206,6 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, design: A.Design, force
     if fitted.mcp_springref_deg is not None:
         passive["mcp"]["springref_deg"] = fitted.mcp_springref_deg
     fpmax = A.fit_fpmax()
-    misalignment_m = design.misalignment_mm / 1000.0
     sites: dict[str, list[str]] = {b: [] for b in ("secondmc", *SEGMENTS)}
     wrap_geoms: dict[str, list[str]] = {b: [] for b in ("secondmc", *SEGMENTS)}
     exo_sites: dict[str, list[str]] = {s: [] for s in SEGMENTS}
@@ -267,7 +266,6 @@ def _mjcf(geo: Geometry, fitted: Fitted, with_exo: bool, design: A.Design, force
             f'  <!-- F0 {f0:.6g} N x cos({spec.pennation_deg} deg); l_opt {spec.l_opt_m} m; '
             f"l_slack {l_slack:.6g} m ([MoBL] + {design.tendon_slack_blend:g} ([HZ] - [MoBL])) -->")
 
-    exo_bodies = {}
     if with_exo:
         _exo_parts(geo, fitted, design, sites, wrap_geoms, exo_sites, cuff_sites, tendons, actuators)
 

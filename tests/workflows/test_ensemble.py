@@ -3,7 +3,6 @@ config, every member meeting the calibration's constraints; and the ensemble sco
 
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 import pytest
 import yaml

@@ -36,7 +36,6 @@ def where(trials: list[MeasuredTrial], simulated: list[dict[str, np.ndarray]], o
     report = {}
     for j in outputs:
         r, q, v, part = [], [], [], []
-        inputs: dict[str, list] = {}
         white_out, xmax = [], {}
         for trial, sim in zip(trials, simulated):
             res = trial.angle_rad[j] - sim[j]

@@ -4,7 +4,6 @@ model already is, ``partial`` (with the channels and where) otherwise."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
