@@ -170,6 +170,7 @@ class Plan:
     cables: CableLosses = None
     sensors: SensorCalibration = field(default_factory=SensorCalibration)
     _moments: list | None = field(default=None, repr=False)
+    _stribeck_columns: list | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.cables is None:
@@ -216,7 +217,9 @@ class Plan:
     def stribeck_frictionloss(self, speed: np.ndarray) -> np.ndarray:
         """The friction level of the Stribeck dofs at joint speeds ``speed``: f_c + (f_s - f_c) e^-(v/v_s)^2
         on top of the dof's own frictionloss (the breakaway level f_s at rest, f_c when sliding fast)."""
-        _, base, c, st, vs = _columns(self.stribeck, ("dof", "base_Nm", "coulomb_Nm", "static_Nm", "speed_rad_s"))
+        if self._stribeck_columns is None:      # (read every step of a replay: built once)
+            self._stribeck_columns = _columns(self.stribeck, ("base_Nm", "coulomb_Nm", "static_Nm", "speed_rad_s"))
+        base, c, st, vs = self._stribeck_columns
         return base + c + (st - c) * np.exp(-(speed / vs) ** 2)
 
 

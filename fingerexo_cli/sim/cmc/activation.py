@@ -171,7 +171,7 @@ class ActivationDynamics:
         out = np.empty(rows.shape)
         _final_activation(np.ascontiguousarray(a0, dtype=float), rows, self._params, self._chunk_steps,
                           self._rates_below_one, out)
-        return out if rows is u or np.ndim(u) == 2 else out[0]
+        return out if np.ndim(u) == 2 else out[0]
 
     def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = np.empty((2, len(u_lo)))
