@@ -65,7 +65,7 @@ def main() -> None:
             tension += f" (stiffness {m['device_mean_stiffness_Nm_per_rad']:.2f})"
         print(f"| {m['label']} | {status} | {rms} | {tension} | {m['device_mean_torque_Nm']:.4f} | "
               f"{m['patient_mean_excitation']:.3f} | {m.get('limit_torque_share', float('nan')):.3f} |")
-    print(f"\nMeasured by `python docs/device_table.py` at {revision} (mujoco, 2 s, 1 kHz, no reserves).")
+    print(f"\nThe healthy trial's first 2 s, 1 kHz, no reserves, on `models/finger_exo.xml` at {revision}.")
 
 
 if __name__ == "__main__":

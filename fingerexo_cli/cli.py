@@ -165,7 +165,12 @@ def run(config: Path = typer.Argument(..., help="trial YAML (model, k1-k4, traje
         out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)"),
         sto: bool = typer.Option(False, "--sto",
                                  help="also write OpenSim states.sto, controls.sto, actuator_forces.sto")):
-    """Run one CMC trial; write metrics.parquet, series.h5 and manifest.json (--sto: OpenSim .sto too)."""
+    """Run one CMC trial; write metrics.parquet, series.h5 and manifest.json (--sto: OpenSim .sto too).
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo run configs/healthy.yaml --set k3=600 --out results/k3_600
+    """
     from fingerexo_cli.batch.single import run_trial_to_folder
 
     out = out or RESULTS / config.stem
@@ -178,7 +183,12 @@ def run(config: Path = typer.Argument(..., help="trial YAML (model, k1-k4, traje
 def experiment(name: Optional[str] = typer.Argument(None, help="experiment name (configs/experiments/NAME.yaml)"),
                out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/experiments/NAME)"),
                list_: bool = typer.Option(False, "--list", help="list the shipped experiments")):
-    """Run a virtual experiment: healthy baseline vs impaired variant(s), Eq. 7-9 table, hypothesis."""
+    """Run a virtual experiment: healthy baseline vs impaired variant(s), Eq. 7-9 table, hypothesis.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo experiment weak_fdsi  (fingerexo experiment --list names them)
+    """
     from fingerexo_cli.config.experiment import HYPOTHESES
     from fingerexo_cli.workflows.experiments import list_experiments, run_experiment
 
@@ -218,7 +228,12 @@ def plot(folder: Path = typer.Argument(..., help="results folder of fingerexo ru
                                                                   "series (repeatable; default the top ones)"),
          top: int = typer.Option(10, "--top", min=1, help="at most this many lines per time-series panel")):
     """Plot stored results: heatmaps of metrics over two swept parameters (k3 x k4 per (k1, k2): Figs 8, 9,
-    11, 14), and time series."""
+    11, 14), and time series.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo plot results/stiffness --metric finger_angle_error_deg
+    """
     from fingerexo_cli.viz.report import plot_results
 
     for path in plot_results(folder, case or None, out, x=x, y=y, metrics=metric or None,
@@ -251,7 +266,12 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
           noise_seed: Optional[int] = typer.Option(None, "--noise-seed", help="draw the noise apart from the inputs: "
                                                    "trials of one --seed and other noise seeds repeat one input"),
           list_effects: bool = typer.Option(False, "--list-effects", help="print the effect library and exit")):
-    """Write a synthetic measured trial: multisine exotendon tensions, the model (with hidden effects) and noise."""
+    """Write a synthetic measured trial: multisine exotendon tensions, the model (with hidden effects) and noise.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo synth --out data/trial.csv --effect joint_damping --location mcp --seed 1
+    """
     from fingerexo_cli.model.effects import parse_effects
     from fingerexo_cli.io.measured import write_measured
     from fingerexo_cli.workflows.diagnose.run import exotendons_of
@@ -297,7 +317,12 @@ def diagnose(model: Path = typer.Option(DEFAULT_MODEL, "--model", help="MJCF mod
              holdout: list[Path] = typer.Option([], "--holdout", help="held-out trial to judge on (repeatable)"),
              out: Path = typer.Option(RESULTS / "diagnose", "--out", help="output folder"),
              workers: Optional[int] = typer.Option(None, "--workers", help="processes for the refinement fits", min=1)):
-    """Find where the model and the measured trials disagree, name the missing effect, write the augmented model."""
+    """Find where the model and the measured trials disagree, name the missing effect, write the augmented model.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo diagnose --measured data/a.csv --measured data/b.csv --holdout data/c.csv
+    """
     from rich.progress import Progress
 
     from fingerexo_cli.workflows.diagnose.run import run_diagnose
@@ -346,7 +371,12 @@ def export(series: Path = typer.Argument(..., help="series.h5 of a run, sweep or
                                                   "or csv (one table)"),
            case: Optional[str] = typer.Option(None, "--case", help="case id or variant (files holding several)"),
            out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: beside the series)")):
-    """Export a stored result's time series as OpenSim .sto files or a CSV table."""
+    """Export a stored result's time series as OpenSim .sto files or a CSV table.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo export results/healthy/series.h5 --to sto --out results/healthy_sto
+    """
     from fingerexo_cli.workflows.export import export_series
 
     out = out or series.parent / f"export_{case or 'trial'}"
@@ -361,7 +391,12 @@ def build_models(out: Optional[Path] = typer.Option(None, "--out", help="folder 
                  priors: bool = typer.Option(False, "--priors", help="the design priors [ASSUMED], not the "
                                                                     "calibrated [CAL] values")):
     """Regenerate models/finger.xml, finger_exo.xml (strapped) and finger_exo_rocking.xml from the parameter
-    tables and the [CAL] table (--priors: from the priors alone, e.g. a virtual rig for `fingerexo synth`)."""
+    tables and the [CAL] table (--priors: from the priors alone, e.g. a virtual rig for `fingerexo synth`).
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo build-models --priors --out results/models_prior
+    """
     from fingerexo_cli.model.generate import write_models
 
     out = out or (RESULTS / "models_prior" if priors else REPO_ROOT / "models")
@@ -376,14 +411,20 @@ def build_models(out: Optional[Path] = typer.Option(None, "--out", help="folder 
 def render(model: Path = typer.Argument(DEFAULT_MODEL, help="MJCF model"),
            out: Path = typer.Option(REPO_ROOT / "models" / "finger_exo.png", "--out", help="PNG (still) or GIF"),
            series: Optional[Path] = typer.Option(None, "--series", help="series.h5 of a trial: animate it (GIF)"),
-           width: int = typer.Option(640, "--width"), height: int = typer.Option(480, "--height"),
+           width: int = typer.Option(640, "--width", help="image width, pixels"),
+           height: int = typer.Option(480, "--height", help="image height, pixels"),
            camera: str = typer.Option("auto", "--camera", help="a camera of the model by name, or auto (frame "
                                                                "the moving parts)"),
            focus: Optional[str] = typer.Option(None, "--focus", help="auto camera: frame this body's subtree "
                                                                    "(e.g. secondmc: a MyoSuite hand's index finger)"),
            azimuth: float = typer.Option(120.0, "--azimuth", help="auto camera azimuth, deg"),
            elevation: float = typer.Option(-30.0, "--elevation", help="auto camera elevation, deg")):
-    """Render the model offscreen (MUJOCO_GL=osmesa or egl): a still, or an animation of a trial."""
+    """Render the model offscreen (MUJOCO_GL=osmesa or egl): a still, or an animation of a trial.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM; 2 also where no OpenGL context can be made (the line names MUJOCO_GL).
+
+    Example: fingerexo render models/finger_exo.xml --out finger.png  (with MUJOCO_GL=osmesa)
+    """
     from fingerexo_cli.viz.render import View, render_animation, render_still
 
     view = View(camera=camera, focus=focus, azimuth_deg=azimuth, elevation_deg=elevation)
@@ -401,7 +442,12 @@ def compare_opensim(config: Path = typer.Argument(..., help="trial YAML for our 
                     set_: list[str] = typer.Option([], "--set", help="override a field of CONFIG: KEY=VALUE"),
                     out: Optional[Path] = typer.Option(
                         None, "--out", help="output folder (default results/compare_opensim/<config name>)")):
-    """Run OpenSim's CMC (the optional extra: pip install -e .\\[opensim]) and ours on the same motion; compare them."""
+    """Run OpenSim's CMC (the optional extra: pip install -e .\\[opensim]) and ours on the same motion; compare them.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo compare-opensim configs/arm26.yaml --opensim-setup ../shared/peers/opensim_arm26/arm26_Setup_ComputedMuscleControl.xml
+    """
     from fingerexo_cli.workflows.compare_opensim import compare_opensim as run_comparison
 
     out = out or RESULTS / "compare_opensim" / config.stem
@@ -434,7 +480,12 @@ def sweep(config: Path = typer.Argument(..., help="study YAML (trial, sweep, pat
               None, "--executor", help="process pool (default), dask, or serial (dask with --scheduler)"),
           scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
           series: Optional[SeriesMode] = typer.Option(None, "--series", help="override the study's series setting")):
-    """Run every case of a study; write metrics.parquet, series.h5 and manifest.json."""
+    """Run every case of a study; write metrics.parquet, series.h5 and manifest.json.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C (what finished is kept; --resume continues); 143 SIGTERM.
+
+    Example: fingerexo sweep configs/stiffness.yaml --workers 2 --resume
+    """
     from fingerexo_cli.batch.study import run_study
 
     out = out or RESULTS / config.stem
@@ -470,7 +521,12 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
                                                            "ensemble's ensemble.csv) and each finding across them")):
     """Rerun the paper's case study (healthy trial, six experiments, stiffness slice or --full grid) and score
     it finding by finding: scorecard.csv and scorecard.json (holds / departs / calibrated; with --ensemble:
-    holds_in of ensemble_size members, holds / departs / undetermined)."""
+    holds_in of ensemble_size members, holds / departs / undetermined).
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo reproduce --ensemble models/ensemble_plausible.csv
+    """
     from fingerexo_cli.workflows.reproduce import reproduce as run_reproduce, reproduce_ensemble
 
     if ensemble is not None:
@@ -513,7 +569,12 @@ def reproduce(out: Path = typer.Option(RESULTS / "reproduce", "--out", help="out
 @app.command()
 @clean_errors
 def validate(file: Path = typer.Argument(..., help="trial, study, experiment, optimize, sensitivity or fit YAML")):
-    """Check a YAML as its command would, without running it: 'ok: ...', or one line naming file and field."""
+    """Check a YAML as its command would, without running it: 'ok: ...', or one line naming file and field.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field).
+
+    Example: fingerexo validate configs/stiffness.yaml
+    """
     from fingerexo_cli.workflows.validate import validate_file
 
     console.print(validate_file(file), markup=False, highlight=False)
@@ -522,7 +583,12 @@ def validate(file: Path = typer.Argument(..., help="trial, study, experiment, op
 @app.command()
 @clean_errors
 def schema(kind: SchemaKind = typer.Option(SchemaKind.study, "--kind", help="study or trial")):
-    """Print the JSON Schema of a study or trial YAML."""
+    """Print the JSON Schema of a study or trial YAML.
+
+    Exit codes: 0 done.
+
+    Example: fingerexo schema --kind trial
+    """
     from fingerexo_cli.config.study import study_json_schema, trial_json_schema
 
     body = study_json_schema() if kind == SchemaKind.study else trial_json_schema()
@@ -535,7 +601,12 @@ def moment_arms(model: Path = typer.Argument(..., help="MJCF model"),
                 joint: Optional[str] = typer.Option(None, "--joint", help="sweep only this joint (default: all spanned)"),
                 out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/moment_arms/MODEL)"),
                 step: float = typer.Option(5.0, "--step", help="angle step, deg")):
-    """Moment arm (mm, + = flexion) of every tendon actuator over each joint's range: CSV + PNG."""
+    """Moment arm (mm, + = flexion) of every tendon actuator over each joint's range: CSV + PNG.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo moment-arms models/finger_exo.xml --joint pip --out results/moment_arms
+    """
     from fingerexo_cli.workflows.fidelity.workflow import moment_arm_tables
 
     out = out or RESULTS / "moment_arms" / model.stem
@@ -547,7 +618,12 @@ def moment_arms(model: Path = typer.Argument(..., help="MJCF model"),
 @clean_errors
 def fit_moment_arms(config: Path = typer.Argument(..., help="fit YAML (model, data CSVs, muscles/joints, eps)"),
                     out: Optional[Path] = typer.Option(None, "--out", help="output folder (default results/<config name>)")):
-    """Fit moment-arm data (2nd-order polynomials) and optimise the muscle paths to them (Eq. 2)."""
+    """Fit moment-arm data (2nd-order polynomials) and optimise the muscle paths to them (Eq. 2).
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C; 143 SIGTERM.
+
+    Example: fingerexo fit-moment-arms configs/moment_arms.yaml
+    """
     from fingerexo_cli.workflows.fidelity.workflow import fit_moment_arms as run_fit
 
     out = out or RESULTS / config.stem
@@ -574,7 +650,12 @@ def optimize(config: Path = typer.Argument(..., help="optimisation YAML (trial, 
                                                                  "and continue to n_trials"),
              n_trials: Optional[int] = typer.Option(None, "--n-trials", min=1, help="override the YAML's n_trials"),
              executor: Optional[ExecutorKind] = typer.Option(None, "--executor", help="process pool (default) or serial")):
-    """Optimise design variables (Optuna TPE, batches in parallel); write metrics.parquet, print the best design."""
+    """Optimise design variables (Optuna TPE, batches in parallel); write metrics.parquet, print the best design.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C (what finished is kept; --resume continues); 143 SIGTERM.
+
+    Example: fingerexo optimize configs/optimize_stiffness.yaml --workers 2 --n-trials 40
+    """
     from fingerexo_cli.workflows.optimise import best_table, run_optimization
 
     out = out or RESULTS / config.stem
@@ -600,7 +681,12 @@ def calibrate(config: Path = typer.Argument(..., help="calibration YAML: an opti
               apply: bool = typer.Option(False, "--apply", help="record the best feasible design as the model's "
                                                                 "[CAL] values and regenerate models/")):
     """Fit the unpublished design values to target metrics with the design optimiser; --apply records them
-    (fingerexo_cli/model/calibration_paper.json) and rebuilds the model files."""
+    (fingerexo_cli/model/calibration_paper.json) and rebuilds the model files.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C (what finished is kept; --resume continues); 143 SIGTERM.
+
+    Example: fingerexo calibrate configs/calibrate_plausible.yaml --workers 2
+    """
     from fingerexo_cli.model.calibration import model_topology, record
     from fingerexo_cli.model.generate import write_models
     from fingerexo_cli.workflows.optimise import best_table, load_optimization, run_optimization
@@ -641,7 +727,12 @@ def ensemble(config: Path = typer.Argument(..., help="ensemble YAML: a calibrati
                                                                "values and regenerate models/")):
     """Draw an ensemble of calibrations: the calibration's near-optimal fits, thinned for diversity, its most
     central member marked; write ensemble.csv (for reproduce --ensemble); --apply makes the central member
-    the default model."""
+    the default model.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C (what finished is kept; --resume continues); 143 SIGTERM.
+
+    Example: fingerexo ensemble configs/ensemble_plausible.yaml --from data/calibrate_plausible
+    """
     from fingerexo_cli.model.calibration import record_member
     from fingerexo_cli.model.generate import write_models
     from fingerexo_cli.workflows.ensemble import generate_ensemble, load_ensemble
@@ -682,7 +773,12 @@ def sensitivity(config: Path = typer.Argument(..., help="sensitivity YAML (trial
                                                       help="parallel evaluations (default: CPU count)"),
                 executor: Optional[ExecutorKind] = typer.Option(None, "--executor",
                                                                 help="process pool (default) or serial")):
-    """Morris screening of metrics to assumed model values; write metrics.parquet, indices.csv, print the ranking."""
+    """Morris screening of metrics to assumed model values; write metrics.parquet, indices.csv, print the ranking.
+
+    Exit codes: 0 done; 2 bad input (one line naming the file and the field); 130 Ctrl-C (what finished is kept; --resume continues); 143 SIGTERM.
+
+    Example: fingerexo sensitivity configs/sensitivity.yaml --workers 2
+    """
     from fingerexo_cli.workflows.sensitivity import ranking_table, run_sensitivity
 
     out = out or RESULTS / config.stem

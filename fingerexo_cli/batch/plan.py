@@ -73,6 +73,33 @@ def trial_from_dict(data: dict[str, Any], source: Path | str, folder: Path) -> T
 
 
 def load_trial(path: Path, overrides: list[str] | None = None) -> TrialSpec:
+    """Read a trial YAML, apply ``KEY=VALUE`` edits, and validate it (as ``fingerexo run --set``).
+
+    Parameters
+    ----------
+    path : Path or str
+        Trial YAML; its relative paths (``model:``, a motion file) are taken from its folder.
+    overrides : list of str, optional
+        Dotted ``KEY=VALUE`` edits applied before validation, e.g. ``["k3=600", "cmc.interval_s=0.005"]``
+        (stiffness in N/m, times in s, as the fields' units).
+
+    Returns
+    -------
+    TrialSpec
+        The validated spec (defaults not yet fitted to the model: :func:`build_model` does that).
+
+    Raises
+    ------
+    SpecError
+        Unknown key, wrong type or value out of range, named by file and field; a missing or unreadable file.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import load_trial
+    >>> trial = load_trial("configs/healthy.yaml", ["trajectory.duration_s=2"])
+    >>> trial.trajectory.duration_s
+    2.0
+    """
     path = Path(path)
     data = apply_overrides(read_yaml(path), overrides or [], TrialSpec)
     return trial_from_dict(data, path, path.parent)
@@ -242,7 +269,33 @@ def check_trial_against_model(trial: TrialSpec, source: str) -> dict[str, tuple[
 
 
 def load_study(path: Path | str) -> StudyPlan:
-    """Read, expand and validate a study YAML. Raises :class:`SpecError` (file + field) on bad input."""
+    """Read, expand and validate a study YAML: every case's trial is built and checked before anything runs.
+
+    Parameters
+    ----------
+    path : Path or str
+        Study YAML (``trial``, ``sweep``, ``pathology``, ``series``, ``time_limit_s``).
+
+    Returns
+    -------
+    StudyPlan
+        ``spec`` (the validated study), ``base_trial`` (the trial mapping before the sweep), ``cases``
+        (id and swept values of each case) and ``trials`` (one validated ``TrialSpec`` per case).
+
+    Raises
+    ------
+    SpecError
+        Bad YAML (file + field), a swept path the trial lacks, a case whose trial is invalid.
+    ModelError
+        A case's model lacks a joint or actuator the spec names.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import load_study
+    >>> plan = load_study("configs/smoke.yaml")
+    >>> len(plan.cases)
+    12
+    """
     path = Path(path)
     spec = study_spec_from_dict(read_yaml(path), path)
     raw, raw_source = raw_trial(spec, path)

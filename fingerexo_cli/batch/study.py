@@ -274,13 +274,58 @@ def run_study(study_path: Path | str, out_dir: Path | str, workers: int | None =
               scheduler: str | None = None, resume: bool = False, series: str | None = None,
               progress: bool = True, log: Callable[[str], None] | None = None,
               on_case: Callable[[dict], None] | None = None) -> StudySummary:
-    """Run every case of the study at ``study_path`` into ``out_dir``; see the module docstring.
+    """Run every case of a study into a results folder (``fingerexo sweep``), resumable.
 
-    ``executor``: process (default, ``workers`` = os.cpu_count()), serial, or dask (a new local cluster
-    of ``workers`` processes, or the scheduler at ``scheduler``). ``resume`` skips the cases already
-    done in ``out_dir``. ``series`` overrides the study's series setting. A Ctrl-C stops cleanly: the
-    summary says ``interrupted`` and what finished is written. ``log`` gets one-line messages,
-    ``on_case`` each row as its case finishes."""
+    Writes ``out_dir/metrics.parquet`` (one row per case: ``case_id``, the swept values, ``status``,
+    ``reason``, every metric), ``out_dir/series.h5`` (one group per case), ``out_dir/manifest.json`` and the
+    journal ``out_dir/.journal.jsonl`` (each case the moment it ends). A case that fails numerically is a
+    row with its reason; a worker that dies is restarted and its case retried once.
+
+    Parameters
+    ----------
+    study_path : Path or str
+        Study YAML.
+    out_dir : Path or str
+        Output folder (a fresh run clears it; ``resume`` continues in it).
+    workers : int, optional
+        Parallel cases (default: ``os.cpu_count()``; a local Dask cluster's size with ``executor="dask"``).
+    executor : {"process", "serial", "dask"}, default ``"process"``
+        Where cases run: a process pool, this process, or a Dask cluster.
+    scheduler : str, optional
+        A running Dask scheduler's address (``tcp://host:8786``) instead of a local cluster.
+    resume : bool, default False
+        Skip the cases already done in ``out_dir`` (refused if the study changed since).
+    series : {"none", "decimated", "full"}, optional
+        Overrides the study's ``series`` setting.
+    progress : bool, default True
+        Show a Rich progress bar.
+    log : callable, optional
+        Receives one-line messages.
+    on_case : callable, optional
+        Receives each case's row as it finishes.
+
+    Returns
+    -------
+    StudySummary
+        ``n_cases``, ``n_skipped`` (resumed), ``n_run``, ``counts`` per status, ``interrupted`` (Ctrl-C:
+        what finished is written), ``wall_s`` (s) and the files written.
+
+    Raises
+    ------
+    SpecError
+        Bad study YAML, or ``resume`` of a changed study.
+    ModelError
+        A case's model lacks what its spec names.
+    OutputError
+        ``out_dir`` unusable or held by another run.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import run_study
+    >>> summary = run_study("configs/smoke.yaml", "results/smoke", workers=2)   # under if __name__ == "__main__"
+    >>> summary.counts
+    {'ok': 12, 'infeasible': 0, 'error': 0}
+    """
     start = time.perf_counter()
     log = log or (lambda message: None)
     check_executor(executor, workers)

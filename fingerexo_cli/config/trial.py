@@ -171,7 +171,19 @@ class DeviceSpec(Strict):
 
 
 class TrialSpec(Strict):
-    """One CMC trial: model, design (k1-k4, misalignment), motion, CMC settings, bounds and edits."""
+    """One CMC trial: model, design (k1-k4, misalignment), motion, CMC settings, bounds and edits.
+
+    Every field is optional: the defaults are the paper's healthy trial on the default model. Unknown
+    keys are refused. In YAML (``fingerexo run``) relative paths are taken from the file's folder;
+    every field, its unit and bounds: the docs' "YAML fields" page, or ``fingerexo schema --kind trial``.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import TrialSpec, run_trial
+    >>> spec = TrialSpec(k3=600, trajectory={"duration_s": 1.0}, cmc={"solver": "osqp"})
+    >>> spec.cmc.interval_s, spec.trajectory.frequency_hz
+    (0.01, 0.25)
+    """
 
     model: Path = Field(DEFAULT_MODEL, description="MJCF model file (relative to the YAML file's folder)")
     k1: float | None = Field(None, description="spring k1 stiffness, N/m (default: the model's)", ge=0, le=1e5)
@@ -183,8 +195,9 @@ class TrialSpec(Strict):
         default_factory=dict,
         description="values of the model's design table (fingerexo_cli.model.anatomy.Design: exotendon_f0_N, "
                     "pulley_scale, ...) to regenerate a model written by `fingerexo build-models` with")
-    trajectory: TrajectorySpec = Field(default_factory=TrajectorySpec)
-    cmc: CMCSettings = Field(default_factory=CMCSettings)
+    trajectory: TrajectorySpec = Field(default_factory=TrajectorySpec,
+                                       description="the reference motion: Eq. (1) per joint, or a motion file")
+    cmc: CMCSettings = Field(default_factory=CMCSettings, description="computed muscle control settings")
     excitation_bounds: dict[str, tuple[float, float]] = Field(
         default_factory=dict, description="per-actuator excitation bounds [min, max] within [0, 1]")
     muscles: dict[str, MuscleEdit] = Field(default_factory=dict, description="per-muscle parameter edits")

@@ -233,9 +233,42 @@ def resolve_model_defaults(trial: TrialSpec, joint_names, actuator_names=None) -
 
 
 def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str] | None = None) -> BuiltModel:
-    """Compile ``trial.model`` with the trial's edits and reserve actuators for ``tracked`` joints. The
-    returned model's ``trial`` is the spec with defaults fitted to the model (:func:`resolve_model_defaults`):
-    use it for the reference and the CMC."""
+    """Compile ``trial.model`` with the trial's edits and the reserve actuators for the tracked joints.
+
+    Spring stiffness (k1-k4, N/m), misalignment (mm), ``design`` values (the model regenerated from the
+    parameter tables), muscle and joint edits are applied to the MJCF before MuJoCo compiles it. The
+    returned ``trial`` is the spec with its defaults fitted to the model (joints or actuators the model
+    lacks dropped): use it for the reference and the CMC.
+
+    Parameters
+    ----------
+    trial : TrialSpec
+        The trial to build.
+    source : Path or str, default ``"spec"``
+        Where the spec came from, for error messages (a YAML path).
+    tracked : list of str, optional
+        Joints that get a reserve actuator (default: the trial's reserve joints, or its tracked finger joints).
+
+    Returns
+    -------
+    BuiltModel
+        ``model`` (``mujoco.MjModel``), ``path``, ``build_s`` (compile time, s), joint and actuator names,
+        the indices of muscles, exotendons, reserves and residuals, and the spring tendons' ids.
+
+    Raises
+    ------
+    ModelError
+        The model file is missing or does not compile, or lacks a joint, actuator or tendon the spec names.
+    SpecError
+        A ``design`` value for a model the generator did not write, or an edit out of range.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import build_model, load_trial
+    >>> built = build_model(load_trial("configs/healthy.yaml"))
+    >>> built.model.nu, built.actuator_names[:2]
+    (10, ['FDSI', 'FDPI'])
+    """
     start = time.perf_counter()
     path = Path(trial.model)
     if not path.is_file():

@@ -37,6 +37,41 @@ def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
 
 
 def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -> TrialResult:
+    """Run one CMC trial end to end: build the model, track the reference, replay the joint reactions,
+    compute the metrics (Eqs. 4-9).
+
+    Parameters
+    ----------
+    spec : TrialSpec
+        The trial (from :func:`load_trial`, or ``TrialSpec(...)``).
+    source : str, default ``"spec"``
+        Where the spec came from, for error messages.
+    want_series : bool, default True
+        Keep the time series (angles, excitations, activations, forces, reactions); ``False`` keeps only
+        the metrics (what a sweep with ``series: none`` stores).
+
+    Returns
+    -------
+    TrialResult
+        ``metrics`` (``status`` ok / infeasible / reserve_limited / residual_limited, ``reason``,
+        ``finger_angle_error_deg``, ``joint_reaction_N``, ``mean_force_N_<actuator>``, ``rms_deg_<joint>``,
+        ``wall_s``, ...), ``series`` (arrays keyed by dataset, SI units), ``attrs`` (their column names) and
+        ``spec`` (the spec as run). A numerical failure is a status with its reason, not an exception.
+
+    Raises
+    ------
+    ModelError
+        The model cannot be built for this spec (see :func:`build_model`).
+    SolverError
+        The named QP solver is not installed.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import load_trial, run_trial
+    >>> result = run_trial(load_trial("configs/healthy.yaml", ["trajectory.duration_s=1"]))
+    >>> result.metrics["status"], round(result.metrics["rms_deg_mcp"], 1)
+    ('ok', 0.3)
+    """
     built = build_model(spec, source=source)
     spec = built.trial
     reference = reference_from_spec(spec.trajectory)

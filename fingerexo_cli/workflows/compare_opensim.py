@@ -307,7 +307,44 @@ def _our_spec(config: Path, overrides: list[str], setup: CMCSetup, notes: list[s
 
 def compare_opensim(config: Path | str, setup_path: Path | str, out: Path | str,
                     overrides: list[str] | None = None) -> ComparisonResult:
-    """Run both CMCs and write the comparison (see the module docstring)."""
+    """OpenSim's CMC and ours on the same motion, side by side (``fingerexo compare-opensim``).
+
+    Runs ``opensim.CMCTool(setup).run()`` in a temporary copy of the setup's folder and our CMC on the
+    setup's motion, time range and cut-off. Writes ``out/comparison.csv`` (quantity, name, unit, opensim,
+    fingerexo, rms_difference, correlation), ``out/comparison.png``, ``out/opensim/`` and ``out/fingerexo/``.
+
+    Parameters
+    ----------
+    config : Path or str
+        Trial YAML for our CMC (e.g. ``configs/arm26.yaml``).
+    setup_path : Path or str
+        OpenSim CMC setup XML.
+    out : Path or str
+        Output folder.
+    overrides : list of str, optional
+        ``KEY=VALUE`` edits of our trial.
+
+    Returns
+    -------
+    ComparisonResult
+        ``rows`` (one per quantity and name: tracking RMS in deg, mean forces in N, RMS difference and
+        correlation), ``notes`` (what differs between the two setups) and the files written.
+
+    Raises
+    ------
+    SpecError
+        The optional ``opensim`` package is not installed (``pip install -e ".[opensim]"``), or bad YAML.
+    DataError
+        The setup or its motion file is missing or malformed.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import compare_opensim
+    >>> result = compare_opensim("configs/arm26.yaml",
+    ...                          "../shared/peers/opensim_arm26/arm26_Setup_ComputedMuscleControl.xml", "results/arm26")
+    >>> {r["quantity"] for r in result.rows} >= {"tracking_rms", "force_mean"}
+    True
+    """
 
     config, out = Path(config), Path(out)
     notes: list[str] = []

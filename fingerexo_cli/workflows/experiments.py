@@ -144,8 +144,42 @@ def check_hypothesis(key: str, comparison: dict[str, dict[str, Any]], extra: dic
 
 def run_experiment(name_or_path: str | Path, out: Path | None = None,
                    overrides: list[str] | None = None) -> ExperimentResult:
-    """Run the healthy baseline and every variant; ``overrides`` (KEY=VALUE) edit the baseline trial first
-    (e.g. ``model=...`` to run the experiment on another model)."""
+    """Run a virtual experiment of the paper (section 3.5): the healthy baseline and every variant.
+
+    Writes ``out/metrics.parquet`` (one row per variant), ``out/comparison.parquet`` (Eqs. 7-9 against the
+    baseline per variant) and ``out/series.h5`` where ``out`` is given.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        An experiment name (``weak_fdsi``, ``weak_fdsi_excitation``, ``hypertonicity``, ``imbalance``,
+        ``contracture``, ``recovery``: ``configs/experiments/NAME.yaml``) or an experiment YAML.
+    out : Path, optional
+        Output folder (nothing written without it).
+    overrides : list of str, optional
+        ``KEY=VALUE`` edits of the baseline trial first (e.g. ``model=...`` for another model).
+
+    Returns
+    -------
+    ExperimentResult
+        ``rows`` (healthy first, then the variants' metrics), ``comparison`` (Eq. 7 force changes in %,
+        Eq. 8 excitation change, Eq. 9 RMS errors in deg, the share an excitation bound binds),
+        ``hypothesis`` (the paper's) and ``holds`` (whether this model shows it), ``notes``.
+
+    Raises
+    ------
+    SpecError
+        Unknown experiment name (the allowed ones listed), bad YAML, an experiment without variants.
+    ModelError
+        The model lacks a muscle or joint a variant edits.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import run_experiment
+    >>> result = run_experiment("weak_fdsi", overrides=["trajectory.duration_s=2"])
+    >>> result.comparison[0]["eq7_muscle_force_change_pct"] < 0
+    True
+    """
     path = Path(name_or_path) if str(name_or_path).endswith(".yaml") else experiment_path(str(name_or_path))
     spec, trials, validated = plan_experiment(path, overrides)
     if out is None:

@@ -306,9 +306,58 @@ def run_optimization(config: Path | str, out_dir: Path | str, workers: int | Non
                      resume: bool = False, n_trials: int | None = None, progress: bool = True,
                      log: Callable[[str], None] | None = None, on_row: Callable[[dict], None] | None = None,
                      should_stop: Callable[[], bool] | None = None) -> OptimizeSummary:
-    """Optimise the design of ``config`` into ``out_dir`` (see the module docstring). Batches of
-    ``workers`` candidates (the runner's capacity) run in parallel; Ctrl-C (or ``should_stop()``) stops
-    after keeping what finished, and ``--resume`` continues."""
+    """Optimise a design over dotted trial fields (``fingerexo optimize``; ``fingerexo calibrate`` with targets).
+
+    Optuna's sampler (seeded) proposes batches of ``workers`` candidates within the variables' bounds; each
+    batch runs in parallel. Objective: a weighted sum of metric columns (plus calibration targets and priors);
+    constraints on metric columns and ``status == ok``; an infeasible candidate scores the spec's ``penalty``.
+    Writes ``out_dir/metrics.parquet`` (one row per evaluation, rewritten atomically after every batch) and
+    ``out_dir/manifest.json``.
+
+    Parameters
+    ----------
+    config : Path or str
+        Optimisation YAML (``trial``, ``variables``, ``objective``, ``constraints``, ``n_trials``, ``sampler``).
+    out_dir : Path or str
+        Output folder.
+    workers : int, optional
+        Candidates per batch, run in parallel (default: ``os.cpu_count()``).
+    executor : {"process", "serial"}, default ``"process"``
+        Where candidates run.
+    resume : bool, default False
+        Reload the rows of ``out_dir``, tell them to the sampler and continue (refused for another problem).
+    n_trials : int, optional
+        Total evaluations (default: the spec's ``n_trials``).
+    progress : bool, default True
+        Show a Rich progress bar.
+    log : callable, optional
+        Receives one-line messages.
+    on_row : callable, optional
+        Receives each evaluation's row.
+    should_stop : callable, optional
+        Polled between batches; ``True`` stops after keeping what finished (as Ctrl-C does).
+
+    Returns
+    -------
+    OptimizeSummary
+        ``best`` (the best feasible row: its variables, objective and metrics; ``None`` if none was
+        feasible), ``n_trials``, ``n_previous`` (resumed), ``n_run``, ``interrupted``, ``exhausted`` (the
+        sampler proposed nothing new), ``wall_s`` (s), ``rows`` and the files written.
+
+    Raises
+    ------
+    SpecError
+        Bad YAML, a variable the trial lacks, bounds that do not parse, ``resume`` of another problem.
+    OutputError
+        ``out_dir`` unusable or held by another run.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import run_optimization
+    >>> summary = run_optimization("configs/optimize_stiffness.yaml", "results/opt", workers=2, n_trials=8)
+    >>> summary.n_run, summary.best["feasible"]
+    (8, True)
+    """
     start = time.perf_counter()
     log = log or (lambda message: None)
     plan = load_optimization(config, n_trials)            # every input error is raised here

@@ -420,8 +420,55 @@ def _check_stiffness_study(path: Path) -> None:
 def reproduce(out_dir: Path | str, full: bool = False, model: Path | str | None = None, workers: int | None = None,
               executor: str = "process", progress: bool = True, study: Path | str | None = None,
               log: Callable[[str], None] | None = None) -> ReproduceResult:
-    """Run the case study into ``out_dir`` and score it (see the module docstring). ``study`` replaces the
-    stiffness study (any study YAML sweeping k1-k4 over the healthy trial)."""
+    """Rerun the paper's case study and score it finding by finding (``fingerexo reproduce``).
+
+    The healthy trial, the low and high stiffness designs (Figs 10, 12, 13), the six virtual experiments
+    and a stiffness study (the 144-design slice, or the 2592-case grid with ``full``), then each finding:
+    the paper's value or direction, ours, ``holds`` / ``departs`` (``calibrated`` for the three healthy
+    numbers the unpublished values were fitted to). Writes ``out_dir/scorecard.csv``,
+    ``out_dir/scorecard.json`` and the runs in subfolders.
+
+    Parameters
+    ----------
+    out_dir : Path or str
+        Output folder.
+    full : bool, default False
+        The whole 2592-case grid instead of the slice.
+    model : Path or str, optional
+        Run everything on this model (default: ``models/finger_exo.xml``).
+    workers : int, optional
+        Parallel cases (default: ``os.cpu_count()``).
+    executor : {"process", "serial", "dask"}, default ``"process"``
+        Where the stiffness study's cases run.
+    progress : bool, default True
+        Show Rich progress bars.
+    study : Path or str, optional
+        Another stiffness study YAML (any study sweeping k1-k4 over the healthy trial).
+    log : callable, optional
+        Receives one-line messages.
+
+    Returns
+    -------
+    ReproduceResult
+        ``findings`` (each: section, finding, paper, ours, verdict, the measured value), ``wall_s`` (s),
+        the ``model`` and ``study`` used, and the files written.
+
+    Raises
+    ------
+    SpecError
+        A ``study`` that does not sweep k1-k4.
+    ModelError
+        A ``model`` that lacks the finger's joints or the device.
+    OutputError
+        ``out_dir`` unusable or held by another run.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import reproduce
+    >>> result = reproduce("results/reproduce", workers=2)          # under if __name__ == "__main__"
+    >>> {f.verdict for f in result.findings} <= {"holds", "departs", "calibrated", "not met"}
+    True
+    """
     start = time.perf_counter()
     log = log or (lambda message: None)
     model_path = Path(model).resolve() if model is not None else None

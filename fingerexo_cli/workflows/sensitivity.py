@@ -116,7 +116,49 @@ def morris_indices(plan: SensitivityPlan, rows: list[dict]) -> pd.DataFrame:
 
 def run_sensitivity(config: Path | str, out_dir: Path | str, workers: int | None = None, executor: str = "process",
                     progress: bool = True, log: Callable[[str], None] | None = None) -> SensitivitySummary:
-    """Evaluate every Morris point of ``config`` (repeated points once), write the files, return the indices."""
+    """Morris screening (SALib) of chosen metrics to assumed model values (``fingerexo sensitivity``).
+
+    The ``trajectories x (parameters + 1)`` points run in parallel (repeated points once). Writes
+    ``out_dir/metrics.parquet`` (one row per point), ``out_dir/indices.csv`` (``metric``, ``parameter``,
+    ``mu_star``, ``mu_star_conf``, ``mu``, ``sigma``, ``rank``: in the metric's unit per level step) and
+    ``out_dir/manifest.json``.
+
+    Parameters
+    ----------
+    config : Path or str
+        Sensitivity YAML (``trial``, ``parameters`` as dotted paths with ``{low, high}``, ``metrics``,
+        ``trajectories``, ``levels``, ``seed``).
+    out_dir : Path or str
+        Output folder.
+    workers : int, optional
+        Parallel points (default: ``os.cpu_count()``).
+    executor : {"process", "serial"}, default ``"process"``
+        Where points run.
+    progress : bool, default True
+        Show a Rich progress bar.
+    log : callable, optional
+        Receives one-line messages.
+
+    Returns
+    -------
+    SensitivitySummary
+        ``indices`` (a DataFrame as ``indices.csv``), ``n_points``, ``n_evaluations``, ``counts`` per
+        status, ``interrupted``, ``wall_s`` (s) and the files written.
+
+    Raises
+    ------
+    SpecError
+        Bad YAML, a parameter path the trial lacks, ``low >= high``.
+    OutputError
+        ``out_dir`` unusable or held by another run.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import run_sensitivity
+    >>> summary = run_sensitivity("configs/sensitivity.yaml", "results/sensitivity", workers=2)
+    >>> list(summary.indices.columns)[:3]
+    ['metric', 'parameter', 'mu_star']
+    """
     start = time.perf_counter()
     log = log or (lambda message: None)
     plan = load_sensitivity(config)                  # every input error is raised here

@@ -39,7 +39,32 @@ def kind_of(data: dict) -> str:
 
 
 def validate_file(path: Path | str) -> str:
-    """Check ``path`` as its command would; returns a one-line summary ('ok: ...')."""
+    """Check a YAML as its command would, without running anything (``fingerexo validate``).
+
+    Parameters
+    ----------
+    path : Path or str
+        A trial, study, experiment, optimisation, sensitivity, ensemble or fit YAML (the kind is read from
+        its keys).
+
+    Returns
+    -------
+    str
+        A one-line summary: ``ok: N cases`` for a study, ``ok: 1 case`` for a trial, and so on.
+
+    Raises
+    ------
+    SpecError
+        The first problem, naming the file and the field and what is allowed.
+    ModelError
+        A model the file names is missing or lacks a joint or actuator.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import validate_file
+    >>> validate_file("configs/smoke.yaml")
+    'ok: 12 cases'
+    """
     path = Path(path)
     kind = kind_of(read_yaml(path))
     if kind == "experiment":

@@ -195,7 +195,11 @@ def test_killed_worker_and_ctrl_c_then_resume_give_every_case_once(eight, tmp_pa
                    if not p.children() and "resource_tracker" not in " ".join(p.cmdline())]
         assert workers, "no pool worker found"
         workers[0].kill()
-        _wait_for(lambda: _journal_lines(out) >= 5)
+        try:
+            _wait_for(lambda: _journal_lines(out) >= 5)
+        except TimeoutError:
+            sweep.kill()
+            raise AssertionError(f"killed {workers[0].cmdline()}; the sweep printed:\n{sweep.communicate()[0]}")
         sweep.send_signal(signal.SIGINT)
         output, _ = sweep.communicate(timeout=60)
     finally:

@@ -45,6 +45,56 @@ def exotendons_of(model: mujoco.MjModel) -> list[str]:
 
 def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], out_dir: Path,
                  workers: int | None = None, progress=None) -> dict:
+    """The discrepancy workflow (``fingerexo diagnose``): where a model and measured trials disagree, which
+    effect of the library is missing, the augmented model, and whether the gap shrinks on held-out trials.
+
+    Locate (the joints and phases where the replay misses the measured angles) -> screen the effect library
+    -> fit the candidates on the fitting trials -> select on the held-out trials (paired z, the simplest
+    form that explains) -> augment the model -> verify (the gap before and after, against the noise
+    floor). Writes ``out_dir/report.json``, ``out_dir/model_augmented.xml`` (+ ``.yaml``) and
+    ``out_dir/report.png``.
+
+    Parameters
+    ----------
+    model_path : Path
+        MJCF model of the finger with its device (exotendons).
+    measured : list of Path
+        Fitting trials (CSV or Parquet: ``time`` in s, ``force_<TFD|TFP|TE>`` in N, ``q_<joint>`` in rad).
+    holdout : list of Path
+        Held-out trials the selection and the verdict are judged on (may be empty: then the fitting ones).
+    out_dir : Path
+        Output folder.
+    workers : int, optional
+        Processes for the fits (default: ``os.cpu_count()``).
+    progress : callable, optional
+        Receives progress messages.
+
+    Returns
+    -------
+    dict
+        The report (as ``report.json``): ``effect`` (each named effect, its location and fitted
+        parameters), ``uncertainty``, ``gap_before`` / ``gap_after`` (RMS angle gap, rad),
+        ``runner_up``, ``distinguishable``, ``noise_sd_rad``, ``verdict`` (``explained`` / ``partial`` /
+        ``none``) with its reason, and the run time.
+
+    Raises
+    ------
+    DataError
+        No measured trial, or a trial file that is missing, malformed, or lacks the model's channels.
+    ModelError
+        The model has no exotendons to drive the replay.
+    OutputError
+        ``out_dir`` unusable or held by another run.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import run_diagnose
+    >>> # measured trials: your own, or synthetic ones (`fingerexo synth --out data/a.csv --seed 1`, b, c alike)
+    >>> report = run_diagnose("models/finger_exo.xml", ["data/a.csv", "data/b.csv"], ["data/c.csv"],
+    ...                       "results/diagnose", workers=2)           # under if __name__ == "__main__"
+    >>> report["verdict"] in ("explained", "partial", "none")
+    True
+    """
     start = time.perf_counter()
     model_path = Path(model_path)
     model = load_model(model_path)

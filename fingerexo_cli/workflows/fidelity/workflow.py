@@ -295,7 +295,41 @@ def _write_fitted_model(cfg: FitConfig, config_path: Path, out: Path, problem, r
 
 
 def fit_moment_arms(config_path: Path, out: Path) -> FitOutcome:
-    """``fingerexo fit-moment-arms``: data fits, Eq. (2), optimised MJCF, report.json, Figs. 4, 6, 7 in ``out``."""
+    """Model fidelity (``fingerexo fit-moment-arms``): fit measured moment-arm curves (Eq. 2) and move the
+    model's path points to match them.
+
+    Writes into ``out``: the data fits, the optimised MJCF, ``report.json`` (RMSE per muscle and joint before
+    and after, mm) and the paper's Figs. 4, 6 and 7.
+
+    Parameters
+    ----------
+    config_path : Path
+        Fit YAML (``model``, moment-arm CSVs with their sources, ``muscles``/``joints``, ``eps``).
+    out : Path
+        Output folder.
+
+    Returns
+    -------
+    FitOutcome
+        ``summary`` (per muscle and joint: RMSE before and after, mm), ``run_time_s`` and ``optimiser_s`` (s),
+        ``n_evaluations``, ``files`` (name -> path) and ``report``.
+
+    Raises
+    ------
+    SpecError
+        Bad fit YAML.
+    DataError
+        A moment-arm CSV that is missing, not UTF-8 or lacks its columns.
+    ModelError
+        The model lacks a muscle or joint the fit names.
+
+    Examples
+    --------
+    >>> from fingerexo_cli import fit_moment_arms
+    >>> outcome = fit_moment_arms("configs/moment_arms.yaml", "results/moment_arms")
+    >>> all(r["rmse_after_mm"] <= r["rmse_before_mm"] for r in outcome.summary)
+    True
+    """
     start = time.perf_counter()
     config_path = Path(config_path)
     out = Path(out)
