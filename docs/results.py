@@ -37,7 +37,7 @@ SCRATCH = Path("results") / "docs"          # run folders the jobs write, under 
 PACKAGES = ("mujoco", "numpy", "scipy", "daqp", "osqp", "numba", "pandas")
 README_BEGIN = "<!-- results: scorecard_ensemble.md (written by docs/results.py; do not edit) -->"
 README_END = "<!-- /results -->"
-ENV = {"COLUMNS": "110", "NO_COLOR": "1", "TERM": "dumb", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
+ENV = {"COLUMNS": "120", "NO_COLOR": "1", "TERM": "dumb", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,7 @@ class Job:
     render: str = "console"
     returncodes: tuple[int, ...] = (0,)
     clear: list[str] = field(default_factory=list)
+    figures: dict[str, str] = field(default_factory=dict)     # a run's file -> its copy in docs/results/
 
 
 PY = "python"
@@ -103,10 +104,15 @@ JOBS: dict[str, Job] = {
         "your own model, step 3: a tracking run",
         [f"fingerexo run configs/tutorial/elbow.yaml --out {SCRATCH}/elbow"], clear=[f"{SCRATCH}/elbow"]),
     "own_model_sweep": Job(
-        "your own model, step 4: a sweep and its plots",
+        "your own model, step 4: a sweep, its table and its plots",
         [f"fingerexo sweep configs/tutorial/elbow_sweep.yaml --workers 2 --out {SCRATCH}/elbow_sweep",
-         f"fingerexo plot {SCRATCH}/elbow_sweep --out {SCRATCH}/elbow_sweep/plots"],
-        clear=[f"{SCRATCH}/elbow_sweep"]),
+         f"{PY} -c \"import pandas as pd; m = pd.read_parquet('{SCRATCH}/elbow_sweep/metrics.parquet'); "
+         f"print(m[['muscles.BIClong.f0_scale', 'muscles.BRA.f0_scale', 'status', 'rms_deg_r_elbow_flex', "
+         f"'mean_force_N_BICshort', 'reserve_ratio']].to_string(index=False))\"",
+         f"fingerexo plot {SCRATCH}/elbow_sweep --metric reserve_ratio --out {SCRATCH}/elbow_sweep/plots"],
+        clear=[f"{SCRATCH}/elbow_sweep"],
+        figures={f"{SCRATCH}/elbow_sweep/plots/heatmap_reserve_ratio_muscles.BIClong.f0_scale_muscles.BRA.f0_scale.png":
+                 "own_model_sweep_reserve_ratio.png"}),
     "own_model_export": Job(
         "your own model, step 5: the run as OpenSim files",
         [f"fingerexo export {SCRATCH}/elbow/series.h5 --to sto --out {SCRATCH}/elbow_opensim",
@@ -142,7 +148,8 @@ def shell(command: str) -> subprocess.CompletedProcess:
     env = {**os.environ, **ENV}
     bindir = str(Path(sys.executable).parent)
     env["PATH"] = bindir + os.pathsep + env.get("PATH", "")
-    return subprocess.run(command, shell=True, cwd=ROOT, env=env, capture_output=True, text=True)
+    return subprocess.run(command, shell=True, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True)
 
 
 def run_job(name: str, job: Job, commit: str, dirty: bool) -> dict:
@@ -153,15 +160,18 @@ def run_job(name: str, job: Job, commit: str, dirty: bool) -> dict:
     for command in job.setup:
         done = shell(command)
         if done.returncode != 0:
-            raise RuntimeError(f"{name}: setup `{command}` exited {done.returncode}:\n{done.stdout}{done.stderr}")
+            raise RuntimeError(f"{name}: setup `{command}` exited {done.returncode}:\n{done.stdout}")
     pieces = []
     for command in job.shown:
         done = shell(command)
         if done.returncode not in job.returncodes:
-            raise RuntimeError(f"{name}: `{command}` exited {done.returncode}:\n{done.stdout}{done.stderr}")
-        text = (done.stdout + done.stderr).rstrip()
+            raise RuntimeError(f"{name}: `{command}` exited {done.returncode}:\n{done.stdout}")
+        text = done.stdout.rstrip()
         pieces.append((command, text, done.returncode))
     wall_s = time.perf_counter() - start
+    for source, copy in job.figures.items():
+        OUT.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(ROOT / source, OUT / copy)
     if job.render == "markdown":
         body = pieces[-1][1]
     else:
