@@ -94,6 +94,16 @@ JOBS: dict[str, Job] = {
         setup=[f"fingerexo sensitivity configs/sensitivity.yaml --workers 2 --out {SCRATCH}/sensitivity"]),
     "devices": Job(
         "device controllers on the default patient", [f"{PY} docs/device_table.py"], render="markdown"),
+    "fidelity": Job(
+        "moment-arm fit (Eq. 2) of the shipped configuration",
+        [f"{PY} docs/fidelity_table.py {SCRATCH}/moment_arms"], render="markdown",
+        setup=[f"fingerexo fit-moment-arms configs/moment_arms.yaml --out {SCRATCH}/moment_arms"]),
+    "arm26": Job(
+        "OpenSim's CMC and ours on OpenSim's arm26 tutorial",
+        ["fingerexo compare-opensim configs/arm26.yaml --opensim-setup "
+         f"../shared/peers/opensim_arm26/arm26_Setup_ComputedMuscleControl.xml --out {SCRATCH}/arm26"]),
+    "examples": Job(
+        "the shipped examples on MyoSuite's models", [f"{PY} docs/examples_table.py"], render="markdown"),
     "own_model_first_try": Job(
         "your own model, step 1: a trial written for the finger's defaults",
         ["fingerexo validate configs/tutorial/elbow_first_try.yaml"], returncodes=(2,)),
@@ -109,10 +119,10 @@ JOBS: dict[str, Job] = {
          f"{PY} -c \"import pandas as pd; m = pd.read_parquet('{SCRATCH}/elbow_sweep/metrics.parquet'); "
          f"print(m[['muscles.BIClong.f0_scale', 'muscles.BRA.f0_scale', 'status', 'rms_deg_r_elbow_flex', "
          f"'mean_force_N_BICshort', 'reserve_ratio']].to_string(index=False))\"",
-         f"fingerexo plot {SCRATCH}/elbow_sweep --metric reserve_ratio --out {SCRATCH}/elbow_sweep/plots"],
+         f"fingerexo plot {SCRATCH}/elbow_sweep --metric mean_force_N_BICshort --out {SCRATCH}/elbow_sweep/plots"],
         clear=[f"{SCRATCH}/elbow_sweep"],
-        figures={f"{SCRATCH}/elbow_sweep/plots/heatmap_reserve_ratio_muscles.BIClong.f0_scale_muscles.BRA.f0_scale.png":
-                 "own_model_sweep_reserve_ratio.png"}),
+        figures={f"{SCRATCH}/elbow_sweep/plots/heatmap_mean_force_N_BICshort_muscles.BIClong.f0_scale_"
+                 "muscles.BRA.f0_scale.png": "own_model_sweep_bicshort.png"}),
     "own_model_export": Job(
         "your own model, step 5: the run as OpenSim files",
         [f"fingerexo export {SCRATCH}/elbow/series.h5 --to sto --out {SCRATCH}/elbow_opensim",

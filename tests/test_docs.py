@@ -57,7 +57,7 @@ def test_every_included_table_exists_and_names_its_commit():
 
 
 def test_every_generated_table_is_used():
-    unused = set(results_module().JOBS) - set(included_tables()) - {"bench_sweep"}
+    unused = set(results_module().JOBS) - set(included_tables())
     assert not unused, f"jobs no page includes: {sorted(unused)}"
 
 
@@ -140,3 +140,29 @@ def test_every_command_says_what_it_writes_how_it_exits_and_gives_an_example():
         for parameter in inspect.signature(command.callback).parameters.values():
             info = parameter.default
             assert getattr(info, "help", None), f"{name}: option {parameter.name} has no help"
+
+
+HEX = re.compile(r"\b(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}\b")
+
+
+def test_every_typed_table_of_measurements_names_the_commit_it_was_measured_at():
+    """A table typed into a page (not generated: the runs behind it take hours, or were of a past design)
+    says which commit measured it, in the paragraph before it or the line after."""
+    untraced = []
+    for page in sorted(DOCS.rglob("*.md")):
+        if RESULTS in page.parents or page.name == "model_sources.md":
+            continue
+        lines = page.read_text().splitlines()
+        for i, line in enumerate(lines):
+            if not line.lstrip().startswith("|---") or lines[i - 1].lstrip().startswith("| package |"):
+                continue
+            start = i - 1
+            while start > 0 and lines[start - 1].strip():
+                start -= 1
+            end = i
+            while end + 1 < len(lines) and lines[end + 1].lstrip().startswith("|"):
+                end += 1
+            context = "\n".join(lines[max(0, start - 12):start] + lines[start:end + 3])
+            if not HEX.search(context):
+                untraced.append(f"{page.relative_to(ROOT)}:{i}")
+    assert not untraced, f"typed tables that name no commit: {untraced}"
