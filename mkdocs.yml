@@ -7,6 +7,7 @@ strict: true
 exclude_docs: |
   *.py
   results/*.json
+  results/*.md
 theme:
   name: material
   features: [navigation.sections, navigation.top, content.code.copy, search.highlight]
