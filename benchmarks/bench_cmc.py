@@ -4,8 +4,9 @@ and each solver's accuracy on the same QPs.
 
     python benchmarks/bench_cmc.py [--config TRIAL.yaml ...] [--solver NAME ...] [--repeats 3]
 
-Default configs: the finger's healthy trial and MyoSuite's full hand (configs/examples/myohand_index.yaml,
-where ../shared/ is beside the checkout). Default solvers: ``daqp`` (DAQP called directly, warm-started:
+Default configs: the finger's healthy trial and MyoSuite's full hand (configs/examples/myohand_index.yaml),
+the hand with the exoskeleton module on its index (myohand_index_exo.yaml) and on each long finger
+(myohand_four_exo.yaml), where ../shared/ is beside the checkout. Default solvers: ``daqp`` (DAQP called directly, warm-started:
 the package default), ``osqp`` (OSQP every step) and every other solver qpsolvers finds installed
 (Clarabel with ``pip install clarabel``). The runs of all (config, solver)
 pairs are interleaved, so that they see the same machine load; the best of the repeats is reported.
@@ -16,7 +17,8 @@ gives the largest difference in any QP variable (activation, reserve torque) fro
 with polishing (at 1e-10 OSQP itself is off by 1e-3 in one of the finger trial's QPs).
 
 Targets (printed beside the measured ratios, all from the same run): the loop within 1.5x its own
-MuJoCo stepping + QP time (its floor); the hand at <= 1.5x the finger's wall time per simulated second.
+MuJoCo stepping + QP time (its floor); the hand at <= 1.5x the finger's wall time per simulated second, the
+hand with the exoskeleton module on its index finger at <= 2.5x, with a module on each long finger at <= 4x.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from fingerexo_cli.sim.reference import reference_from_spec
 ROOT = Path(__file__).resolve().parents[1]
 FINGER = ROOT / "configs" / "healthy.yaml"
 HAND = ROOT / "configs" / "examples" / "myohand_index.yaml"
+HAND_EXO = ROOT / "configs" / "examples" / "myohand_index_exo.yaml"      # + the exoskeleton module on the index
+HAND_FOUR = ROOT / "configs" / "examples" / "myohand_four_exo.yaml"      # + one module on each long finger
 HAND_MODEL = ROOT.parent / "shared" / "external" / "myo_sim" / "hand" / "myohand.xml"
 
 
@@ -93,13 +97,16 @@ def _accuracy(calls: list[tuple], shape: dict, solver: str) -> float:
     return worst
 
 
+TARGET_X_FINGER = {"myohand_index": 1.5, "myohand_index_exo": 2.5, "myohand_four_exo": 4.0}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--config", type=Path, action="append", help="trial YAML (repeatable)")
     parser.add_argument("--solver", action="append", help="cmc.solver (repeatable; default: every installed)")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    configs = args.config or [FINGER] + ([HAND] if HAND_MODEL.is_file() else [])
+    configs = args.config or [FINGER] + ([HAND, HAND_EXO, HAND_FOUR] if HAND_MODEL.is_file() else [])
     solvers = args.solver or installed_solvers()
     pairs = [(c, s) for c in configs for s in solvers]
     prepared = {pair: _prepare(*pair) for pair in pairs}
@@ -121,13 +128,15 @@ def main() -> None:
 
     row("wall s per simulated s", lambda r, p: r["wall"] / r["sim_s"], ".4f")
     base = {s: best[(configs[0], s)]["wall"] / best[(configs[0], s)]["sim_s"] for s in solvers}
-    row(f"x {configs[0].stem}, same solver (hand: target <= 1.5)", lambda r, p: r["wall"] / r["sim_s"] / base[p[1]], ".2f")
+    row(f"x {configs[0].stem}, same solver (targets below)", lambda r, p: r["wall"] / r["sim_s"] / base[p[1]], ".2f")
     row(f"x {configs[0].stem}/{solvers[0]}", lambda r, p: r["wall"] / r["sim_s"] / base[solvers[0]], ".2f")
     for k, part in enumerate(("MuJoCo (mj_step1/2)", "QP", "linearisation", "rest of the loop")):
         row(f"  share in {part}", lambda r, p, k=k: r["timing"][k] / r["wall"], ".1%")
     row("  QP time per control step (ms)", lambda r, p: 1e3 * r["timing"][1] / r["steps"], ".3f")
     row("loop / its MuJoCo + QP floor (target <= 1.5)", lambda r, p: r["wall"] / (r["timing"][0] + r["timing"][1]), ".2f")
     row("worst joint RMS tracking error (deg)", lambda r, p: max(r["rms"].values()), ".3f")
+    print(f"targets, x {configs[0].stem} (the finger with its exoskeleton): " + "; ".join(
+        f"{c.stem} <= {TARGET_X_FINGER[c.stem]:g}" for c in configs if c.stem in TARGET_X_FINGER))
     print(f"\nQP accuracy: largest |x - OSQP at 1e-12| over each trial's QPs (x: activations, reserve torques)")
     print(f"{'solver':20s}" + "".join(f"{c.stem + f' ({len(recorded[c][0])} QPs)':>28s}" for c in configs))
     for s in solvers:

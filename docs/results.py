@@ -58,6 +58,8 @@ class Job:
 
 
 PY = "python"
+HAND_METRICS = ("status reserve_ratio limit_torque_share 'rms_deg_mcp?_flexion' 'rms_deg_pm?_flexion' "
+                "'rms_deg_md?_flexion' 'peak_spring_force_N_*' 'mean_force_N_*T[FE]*' wall_s")
 JOBS: dict[str, Job] = {
     "healthy_run": Job(
         "the main job: the paper's chosen design on the healthy finger",
@@ -104,6 +106,25 @@ JOBS: dict[str, Job] = {
          f"../shared/peers/opensim_arm26/arm26_Setup_ComputedMuscleControl.xml --out {SCRATCH}/arm26"]),
     "examples": Job(
         "the shipped examples on MyoSuite's models", [f"{PY} docs/examples_table.py"], render="markdown"),
+    "hand_index": Job(
+        "the exoskeleton module on MyoHand's index finger: the healthy motion",
+        [f"fingerexo run configs/examples/myohand_index_exo.yaml --out {SCRATCH}/hand_index > /dev/null",
+         f"{PY} docs/metrics_view.py {SCRATCH}/hand_index {HAND_METRICS}"],
+        clear=[f"{SCRATCH}/hand_index"]),
+    "hand_four": Job(
+        "a module on each long finger of MyoHand: all four fingers track the healthy motion",
+        [f"fingerexo run configs/examples/myohand_four_exo.yaml --out {SCRATCH}/hand_four > /dev/null",
+         f"{PY} docs/metrics_view.py {SCRATCH}/hand_four {HAND_METRICS} 'rms_deg_mcp*_abduction'",
+         f"fingerexo render models/hosts/myohand_four_exo.yaml --focus lunate --azimuth 200 --elevation -35 "
+         f"--out {SCRATCH}/hand_four/device.png"],
+        clear=[f"{SCRATCH}/hand_four"], figures={f"{SCRATCH}/hand_four/device.png": "hand_four_device.png"}),
+    "hand_four_sweep": Job(
+        "a stiffness study on one finger of the four-finger device",
+        [f"fingerexo sweep configs/examples/studies/myohand_four_exo_middle_k3k4.yaml --workers 2 "
+         f"--out {SCRATCH}/hand_four_sweep",
+         f"{PY} docs/metrics_view.py {SCRATCH}/hand_four_sweep 'springs.*' status 'peak_spring_force_N_middle_k[34]' "
+         "peak_spring_force_N_k3 rms_deg_mcp3_flexion mean_force_N_middle_TFD"],
+        clear=[f"{SCRATCH}/hand_four_sweep"]),
     "own_model_first_try": Job(
         "your own model, step 1: a trial written for the finger's defaults",
         ["fingerexo validate configs/tutorial/elbow_first_try.yaml"], returncodes=(2,)),

@@ -18,6 +18,8 @@ MODEL_OF = {
     "motorfinger": ("external", "myofinger", "finger", "motorfinger_v0.xml"),
     "myoelbow": ("external", "myoelbow", "myo_sim", "elbow", "myoelbow_1dof6muscles.xml"),
     "myoelbow_exo": ("external", "myoelbow", "myo_sim", "elbow", "myoelbow_1dof6muscles_1dofexo.xml"),
+    "myohand_index_exo": ("external", "myo_sim", "hand", "myohand.xml"),      # + models/hosts/ mount files
+    "myohand_four_exo": ("external", "myo_sim", "hand", "myohand.xml"),
 }
 
 
@@ -105,3 +107,39 @@ def test_the_aggregate_summarises_the_joints_the_user_names(results):
     assert named.metrics["worst_joint_rms_deg"] == pytest.approx(max(index))
     assert base.metrics["finger_angle_error_deg"] == pytest.approx(np.mean(list(_rms(base.metrics).values())))
     assert rms == pytest.approx(_rms(base.metrics))              # the same trial, summarised differently
+
+
+def test_the_four_finger_device_runs_to_the_end_with_each_module_pulling(results):
+    """One module per long finger of MyoHand (models/hosts/myohand_four_exo.yaml): all four fingers track
+    the paper's motion; each module's cables carry force and each one's springs load."""
+    m = results("myohand_four_exo").metrics
+    assert m["status"] == "ok", m["reason"]
+    assert m["sim_s"] == pytest.approx(4.0)
+    flexion = {j: v for j, v in _rms(m).items() if "flexion" in j and j[:2] in ("mc", "pm", "md")}
+    assert len(flexion) == 12 and max(flexion.values()) <= 5.0, flexion
+    assert m["reserve_ratio"] <= 0.1
+    for prefix in ("", "middle_", "ring_", "little_"):
+        assert m[f"mean_force_N_{prefix}TFD"] + m[f"mean_force_N_{prefix}TE"] > 0.1, prefix
+        assert m[f"peak_spring_force_N_{prefix}k3"] > 0, prefix
+
+
+def test_a_sweep_over_one_fingers_springs_leaves_the_other_modules_alone(tmp_path):
+    """configs/examples/studies/myohand_four_exo_middle_k3k4.yaml: the middle module's k3 and k4 swept, the
+    others fixed. The tracked motion fixes each spring's stretch, so the swept springs' peak forces scale
+    with their stiffness and the index module's stay as they were."""
+    import pandas as pd
+
+    from fingerexo_cli.batch.study import run_study
+
+    shared_path(*MODEL_OF["myohand_four_exo"])
+    study = EXAMPLES / "studies" / "myohand_four_exo_middle_k3k4.yaml"
+    summary = run_study(study, tmp_path / "out", workers=2, progress=False)
+    assert summary.counts["ok"] == 4
+    m = pd.read_parquet(tmp_path / "out" / "metrics.parquet")
+    for spring in ("k3", "k4"):
+        by = m.groupby(f"springs.middle_{spring}")[f"peak_spring_force_N_middle_{spring}"].mean()
+        ratio = by.iloc[-1] / by.iloc[0]
+        stiffness_ratio = by.index[-1] / by.index[0]
+        assert ratio == pytest.approx(stiffness_ratio, rel=0.05), (spring, ratio, stiffness_ratio)
+    index_k3 = m["peak_spring_force_N_k3"]
+    assert index_k3.max() - index_k3.min() <= 0.005 * index_k3.mean()

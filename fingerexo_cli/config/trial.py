@@ -190,6 +190,9 @@ class TrialSpec(Strict):
     k2: float | None = Field(None, description="spring k2 stiffness, N/m", ge=0, le=1e5)
     k3: float | None = Field(None, description="spring k3 stiffness, N/m", ge=0, le=1e5)
     k4: float | None = Field(None, description="spring k4 stiffness, N/m", ge=0, le=1e5)
+    springs: dict[str, float] = Field(
+        default_factory=dict, description="stiffness of any spring tendon by name, N/m (a second module's, e.g. "
+                                          "middle_k3; k1-k4 are the fields above)")
     misalignment_mm: float | None = Field(None, description="dorsal offset of the exo hinges, mm", ge=0, le=20)
     design: dict[str, float] = Field(
         default_factory=dict,
@@ -214,6 +217,14 @@ class TrialSpec(Strict):
                                                   "and, for a generated model, where its finger alone rests "
                                                   "relaxed (rest_*, relaxed_finger_* metrics; raw MuJoCo, "
                                                   "3 s each)")
+
+    @field_validator("springs")
+    @classmethod
+    def _spring_stiffness_in_range(cls, value):
+        for name, number in value.items():
+            if not 0.0 <= number <= 1e5:
+                raise ValueError(f"{name}: a spring stiffness must be within [0, 1e5] N/m, got {number}")
+        return value
 
     @field_validator("design")
     @classmethod

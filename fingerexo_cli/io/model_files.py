@@ -13,14 +13,24 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import yaml
+
 _XML = ("include", "model")
 _ASSET_DIR = {"mesh": "meshdir", "skin": "meshdir", "texture": "texturedir", "hfield": "texturedir"}
 
 
 def model_files(path: Path | str) -> list[Path]:
     """The files of the model at ``path``, the main file first; files that do not exist are left out
-    (MuJoCo reports them when it compiles)."""
+    (MuJoCo reports them when it compiles). A mount file (YAML: the exoskeleton module on a host model,
+    ``fingerexo_cli.model.hosted``) is followed by its host's files."""
     main = Path(path).resolve()
+    if main.suffix in (".yaml", ".yml"):
+        try:
+            host = yaml.safe_load(main.read_text()).get("host")
+        except (OSError, yaml.YAMLError, AttributeError):
+            host = None
+        hosted = model_files((main.parent / host).resolve()) if isinstance(host, str) else []
+        return [main] + [f for f in hosted if f != main] if main.is_file() else hosted
     base = main.parent
     xml_files: list[Path] = []
     assets: list[tuple[str, str]] = []

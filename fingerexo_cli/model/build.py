@@ -34,6 +34,7 @@ from fingerexo_cli.errors import ModelError, SpecError
 from fingerexo_cli.io.opensim import motion_joints
 from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.generate import exo_model_text
+from fingerexo_cli.model.hosted import mounted_prefixes, mounted_spec
 from fingerexo_cli.model.index import named
 from fingerexo_cli.names import SPRINGS
 
@@ -87,10 +88,13 @@ def one_line(exc: Exception) -> str:
 
 
 def load_model(path: Path | str) -> mujoco.MjModel:
-    """Compile an MJCF file as it is (no edits); missing or invalid files are a one-line ModelError."""
+    """Compile an MJCF file as it is (no edits), or a mount file (the exoskeleton module on a host model,
+    :mod:`fingerexo_cli.model.hosted`); missing or invalid files are a one-line ModelError."""
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: model file not found")
+    if path.suffix in (".yaml", ".yml"):
+        return mounted_spec(path).compile()
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except Exception as exc:
@@ -273,10 +277,16 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     path = Path(trial.model)
     if not path.is_file():
         raise ModelError(f"{source}: field 'model': model file not found: {path}")
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:
-        raise ModelError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from None
+    if path.suffix in (".yaml", ".yml"):          # a mount file: the exoskeleton module on a host model
+        if trial.design:
+            raise SpecError(f"{source}: field 'design': {path.name} mounts the device on a host model; its "
+                            "device values are the mount file's 'design' (the host's own are the host's)")
+        spec = mounted_spec(path)
+    else:
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+        except Exception as exc:
+            raise ModelError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from None
     if trial.design:
         spec = _regenerate(spec, trial.design, path, source)
     trial = resolve_model_defaults(trial, [j.name for j in spec.joints], [a.name for a in spec.actuators])
@@ -286,11 +296,16 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     actuators = _named(spec.actuators)
     _check_trajectory_names(trial, joints, source)
 
-    for name in SPRINGS:
-        value = getattr(trial, name)
+    prefixes = mounted_prefixes(spec) or [""]
+    spring_names = [p + k for p in prefixes for k in SPRINGS]
+    settings = {name: (name, getattr(trial, name)) for name in SPRINGS}
+    settings.update({name: (f"springs.{name}", value) for name, value in trial.springs.items()})
+    for name, (field_name, value) in settings.items():
         if value is not None:
-            if name not in tendons:
-                raise SpecError(f"{source}: field '{name}': the model has no spring tendon '{name}'")
+            if name not in tendons or name not in spring_names:
+                raise SpecError(f"{source}: field '{field_name}': the model has no spring tendon '{name}'"
+                                + (f" (its springs: {', '.join(n for n in spring_names if n in tendons)})"
+                                   if field_name.startswith("springs.") else ""))
             stiffness = np.array(tendons[name].stiffness)
             stiffness[0] = value
             tendons[name].stiffness = stiffness
@@ -386,7 +401,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     if "exotendons" in trial.model_fields_set:      # the default names this package's device: may be absent
         _check_names("actuator", "exotendons", trial.exotendons, addressable, source)
     exotendon_ids = np.array([actuator_names.index(n) for n in trial.exotendons if n in actuator_names], dtype=int)
-    springs = {name: model.tendon(name).id for name in SPRINGS if name in tendons}
+    springs = {name: model.tendon(name).id for name in spring_names if name in tendons}
     if misalignment is None and "misalignment_mm" in {n.name for n in spec.numerics}:
         misalignment = float(spec.numeric("misalignment_mm").data[0])
     return BuiltModel(

@@ -1,0 +1,157 @@
+"""The exoskeleton module on a host model's finger (``fingerexo_cli.model.hosted``), on MyoSuite's MyoHand:
+the host keeps every joint, muscle and tendon as it was; the module's geometry follows the host's segments;
+its springs are in the load path only through the misalignment; its exotendons flex and extend; a trial on
+it tracks with the springs carrying load."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from fingerexo_cli.errors import ModelError, SpecError
+from fingerexo_cli.model import anatomy as A
+from fingerexo_cli.model.hosted import SEGMENTS, host_finger, mounted_spec, read_mount
+from tests.conftest import CONFIGS, MODELS, shared_path
+
+INDEX = MODELS / "hosts" / "myohand_index_exo.yaml"
+FOUR = MODELS / "hosts" / "myohand_four_exo.yaml"
+FLEXION = {"mcp": "mcp2_flexion", "pip": "pm2_flexion", "dip": "md2_flexion"}
+
+
+@pytest.fixture(scope="module")
+def host():
+    return mujoco.MjModel.from_xml_path(str(shared_path("external", "myo_sim", "hand", "myohand.xml")))
+
+
+@pytest.fixture(scope="module")
+def mounted(host):
+    return mounted_spec(INDEX).compile()
+
+
+def _by_name(model, kind: str, count: int):
+    return {getattr(model, kind)(i).name: getattr(model, kind)(i) for i in range(count)}
+
+
+def test_the_host_keeps_every_joint_muscle_and_tendon_unchanged(host, mounted):
+    joints, joints_after = _by_name(host, "joint", host.njnt), _by_name(mounted, "joint", mounted.njnt)
+    assert set(joints) == set(joints_after)          # strapped: the module adds no joint
+    for name, joint in joints.items():
+        after = joints_after[name]
+        for field in ("range", "stiffness", "damping", "armature", "pos", "axis", "qpos0", "qpos_spring"):
+            assert np.array_equal(getattr(joint, field), getattr(after, field)), (name, field)
+    actuators = _by_name(host, "actuator", host.nu)
+    after = _by_name(mounted, "actuator", mounted.nu)
+    assert set(actuators) <= set(after) and set(after) - set(actuators) == {"TFD", "TFP", "TE"}
+    for name, actuator in actuators.items():
+        for field in ("gainprm", "biasprm", "dynprm", "ctrlrange", "lengthrange", "gear", "trnid"):
+            assert np.array_equal(getattr(actuator, field), getattr(after[name], field)), (name, field)
+    tendons, tendons_after = _by_name(host, "tendon", host.ntendon), _by_name(mounted, "tendon", mounted.ntendon)
+    assert set(tendons_after) - set(tendons) == {"k1", "k2", "k3", "k4", "TFD_path", "TFP_path", "TE_path"}
+    for name, tendon in tendons.items():
+        for field in ("tendon_stiffness", "tendon_damping", "tendon_lengthspring", "tendon_range", "tendon_num"):
+            before, after_ = getattr(host, field)[tendon.id], getattr(mounted, field)[tendons_after[name].id]
+            assert np.array_equal(before, after_), (name, field)
+    for name in (host.body(i).name for i in range(host.nbody)):
+        assert host.body(name).mass == pytest.approx(mounted.body(name).mass, abs=0), name
+
+
+def test_the_links_follow_the_host_segments_and_the_springs_rest_at_zero_flexion(host, mounted):
+    mount, _ = read_mount(INDEX)
+    finger = host_finger(host, mount.modules[0], "test")
+    data = mujoco.MjData(mounted)
+    mujoco.mj_forward(mounted, data)
+    design = A.design_for()
+    for seg in SEGMENTS:
+        link = mounted.body(f"exo_{seg}_link").id
+        # strapped at the middle of the host's segment, whatever its length
+        mid = finger.joint_pos[seg] + 0.5 * finger.length[seg] * finger.long_axis[seg]
+        assert np.allclose(data.xpos[link], mid, atol=1e-9), seg
+    assert finger.length["proxph"] == pytest.approx(
+        np.linalg.norm(data.xanchor[mounted.joint("pm2_flexion").id] - data.xanchor[mounted.joint("mcp2_flexion").id]))
+    # the hinge points sit misalignment_mm dorsal of each joint, the sockets spring_post_mm above them
+    for name, seg in (("k2_prox", "midph"), ("k1_prox", "distph")):
+        offset = data.site_xpos[mounted.site(name).id] - finger.joint_pos[seg]
+        assert np.linalg.norm(offset) == pytest.approx(design.misalignment_mm / 1000, rel=1e-9)
+        assert offset @ finger.dorsal[seg] > 0
+    for name in ("k1", "k2", "k3"):
+        assert data.ten_length[mounted.tendon(name).id] == pytest.approx(design.spring_post_mm / 1000, rel=1e-9)
+    assert data.ten_length[mounted.tendon("k4").id] == pytest.approx(design.k4_axial_mm / 1000, rel=1e-9)
+
+
+def _spring_lengths(model, angles_deg: dict[str, float]) -> dict[str, float]:
+    data = mujoco.MjData(model)
+    for key, joint in FLEXION.items():
+        data.qpos[model.jnt_qposadr[model.joint(joint).id]] = np.deg2rad(angles_deg.get(key, 0.0))
+    mujoco.mj_forward(model, data)
+    return {k: float(data.ten_length[model.tendon(k).id]) for k in ("k1", "k2", "k3")}
+
+
+def test_flexion_stretches_a_spring_only_through_the_misalignment(tmp_path):
+    """With the hinge offset at zero each spring has one end on its joint's axis: flexing leaves its length
+    unchanged; with the offset, flexion stretches it (the springs enter the load path, paper §3.1)."""
+    aligned = tmp_path / "aligned.yaml"
+    text = INDEX.read_text().replace("../../../shared", str(INDEX.parents[2].parent / "shared"))
+    aligned.write_text(text.rstrip() + "\n    design: {misalignment_mm: 0}\n")
+    for path, stretches in ((INDEX, True), (aligned, False)):
+        model = mounted_spec(path).compile()
+        straight = _spring_lengths(model, {})
+        flexed = _spring_lengths(model, {"mcp": 45, "pip": 60, "dip": 40})
+        for name, joint in (("k3", "mcp"), ("k2", "pip"), ("k1", "dip")):
+            change_mm = 1000 * (flexed[name] - straight[name])
+            if stretches:
+                assert change_mm > 0.5, (path.name, name, change_mm)
+            else:
+                assert abs(change_mm) < 1e-6, (path.name, name, change_mm)
+
+
+def test_the_exotendons_flex_and_extend_every_joint_they_cross(mounted):
+    data = mujoco.MjData(mounted)
+    for joint in FLEXION.values():
+        data.qpos[mounted.jnt_qposadr[mounted.joint(joint).id]] = np.deg2rad(30)
+    mujoco.mj_forward(mounted, data)
+    jac = np.zeros((mounted.ntendon, mounted.nv))
+    mujoco.mju_sparse2dense(jac, data.ten_J, mounted.ten_J_rownnz, mounted.ten_J_rowadr, mounted.ten_J_colind)
+    for name, pulleys in A.EXOTENDON_PULLEYS_M.items():
+        row = jac[mounted.tendon(f"{name}_path").id]
+        for seg in pulleys:
+            joint = FLEXION[{"proxph": "mcp", "midph": "pip", "distph": "dip"}[seg]]
+            arm = row[mounted.jnt_dofadr[mounted.joint(joint).id]]
+            # a flexing cable (TFD, TFP: palmar) shortens with flexion, dl/dq < 0; the extending TE lengthens
+            assert np.sign(arm) == -A.EXOTENDON_SIDE[name], (name, joint, arm)
+            assert 1e-3 < abs(arm) < 0.03, (name, joint, arm)
+
+
+def test_four_modules_each_with_their_own_springs_and_cables(host):
+    model = mounted_spec(FOUR).compile()
+    for prefix in ("", "middle_", "ring_", "little_"):
+        for part in ("k1", "k2", "k3", "k4", "TFD_path", "TFP_path", "TE_path"):
+            assert model.tendon(prefix + part) is not None
+        assert model.actuator(prefix + "TFD").gainprm[2] == pytest.approx(A.design_for().exotendon_f0_N)
+    assert model.nu == host.nu + 12 and model.njnt == host.njnt
+
+
+def test_a_mount_file_with_a_wrong_name_is_one_line_naming_the_field(tmp_path):
+    shared_path("external", "myo_sim", "hand", "myohand.xml")
+    bad = tmp_path / "bad.yaml"
+    text = INDEX.read_text().replace("../../../shared", str(INDEX.parents[2].parent / "shared"))
+    bad.write_text(text.replace("md2_flexion", "md9_flexion"))
+    with pytest.raises(ModelError, match=r"modules\.0.*joints\.dip.*md9_flexion"):
+        mounted_spec(bad)
+    bad.write_text(text.replace("segments:", "segmnts:"))
+    with pytest.raises(SpecError, match=r"bad\.yaml: (unknown key 'modules\.0\.segmnts'|field 'modules\.0\.segments')"):
+        mounted_spec(bad)
+
+
+def test_the_healthy_motion_on_the_hand_with_its_index_module_tracks_with_the_springs_loaded():
+    from fingerexo_cli.batch.plan import load_trial
+    from fingerexo_cli.sim.trial import run_trial
+
+    shared_path("external", "myo_sim", "hand", "myohand.xml")
+    m = run_trial(load_trial(CONFIGS / "examples" / "myohand_index_exo.yaml"), want_series=False).metrics
+    assert m["status"] == "ok", m["reason"]
+    for joint in ("mcp2_flexion", "pm2_flexion", "md2_flexion"):
+        assert m[f"rms_deg_{joint}"] <= 2.5, joint
+    assert m["reserve_ratio"] <= 0.1
+    assert min(m[f"peak_spring_force_N_{k}"] for k in ("k1", "k2", "k3", "k4")) > 0
+    assert m["mean_exotendon_force_N"] > 0 and m["limit_torque_share"] < 0.01
