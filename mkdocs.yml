@@ -49,6 +49,7 @@ nav:
       - Discrepancy workflow: tutorials/diagnose.md
       - Model fidelity (moment arms): tutorials/fidelity.md
       - Your own MuJoCo model: tutorials/own-model.md
+      - Your exoskeleton on your hand model: tutorials/hand-exo.md
   - The model:
       - Overview: model/index.md
       - Parameters and sources: model_sources.md
