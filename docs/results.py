@@ -85,6 +85,12 @@ JOBS: dict[str, Job] = {
         render="markdown",
         setup=[f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
                f"fingerexo reproduce --model models/finger_exo_rocking.xml --out {SCRATCH}/reproduce_rocking"]),
+    "scorecard_hand": Job(
+        "the paper's findings on MyoHand's index finger with the module, beside the finger's (strapped)",
+        [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_strapped {SCRATCH}/reproduce_hand"], render="markdown",
+        setup=[f"test -f {SCRATCH}/reproduce_strapped/scorecard.json || "
+               f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
+               f"fingerexo reproduce --model models/hosts/myohand_index_exo.yaml --out {SCRATCH}/reproduce_hand"]),
     "experiments": Job(
         "the six virtual experiments on the default patient (from the strapped reproduce run)",
         [f"{PY} docs/experiments_table.py {SCRATCH}/reproduce_strapped"], render="markdown",

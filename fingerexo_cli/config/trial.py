@@ -212,6 +212,10 @@ class TrialSpec(Strict):
         None, description="tracked joints that finger_angle_error_deg (Eq. 4, their mean RMS error) and "
                           "worst_joint_rms_deg summarise (default: the primary tracked joints, weight >= "
                           "cmc.primary_weight); rms_deg_<joint> is reported for every tracked joint")
+    aggregate_muscles: list[str] | None = Field(
+        None, description="muscles Eqs. 7-8's muscle averages (mean_muscle_force_N, mean_muscle_excitation, ...) "
+                          "are taken over (default: every actuator that is not an exotendon); on a hand, the "
+                          "finger's four")
     seed: int = Field(0, description="seed (used by randomised designs; the CMC itself is deterministic)")
     plausibility: bool = Field(False, description="also report where the model rests with every control at 0 "
                                                   "and, for a generated model, where its finger alone rests "

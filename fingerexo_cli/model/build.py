@@ -34,7 +34,7 @@ from fingerexo_cli.errors import ModelError, SpecError
 from fingerexo_cli.io.opensim import motion_joints
 from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.generate import exo_model_text
-from fingerexo_cli.model.hosted import mounted_prefixes, mounted_spec
+from fingerexo_cli.model.hosted import mounted_prefixes, mounted_roles, mounted_spec, translate_trial
 from fingerexo_cli.model.index import named
 from fingerexo_cli.names import SPRINGS
 
@@ -55,6 +55,7 @@ class BuiltModel:
     reserve_ids: np.ndarray
     reserve_joint: list[str]
     spring_tendon_ids: dict[str, int] = field(default_factory=dict)
+    roles: dict | None = None           # a mounted model's finger names in the host's (model.hosted.mounted_roles)
     residual_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))   # 6 per free root
     residual_joint: list[str] = field(default_factory=list)       # the free joints, in residual order
     misalignment_mm: float | None = None
@@ -282,6 +283,15 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
             raise SpecError(f"{source}: field 'design': {path.name} mounts the device on a host model; its "
                             "device values are the mount file's 'design' (the host's own are the host's)")
         spec = mounted_spec(path)
+        roles = mounted_roles(spec)
+        names = {j.name for j in spec.joints}
+        if roles and any(j not in names for j in trial.trajectory.joints if j in roles["joints"]):
+            data = translate_trial(trial.model_dump(mode="json", exclude_unset=True), roles)
+            data["model"] = str(path)
+            try:
+                trial = TrialSpec.model_validate(data)
+            except ValueError as exc:
+                raise SpecError(f"{source}: the finger's trial in {path.name}'s names: {one_line(exc)}") from None
     else:
         try:
             spec = mujoco.MjSpec.from_file(str(path))
@@ -385,6 +395,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     ours = (RESERVE_PREFIX, RESIDUAL_PREFIX)
     addressable = [n for n in actuator_names if not n.startswith(ours)]   # not this package's reserves
     _check_names("actuator", "excitation_bounds", trial.excitation_bounds, addressable, source)
+    _check_names("actuator", "aggregate_muscles", trial.aggregate_muscles or [], addressable, source)
     reserve_ids = np.array([actuator_names.index(RESERVE_PREFIX + j) for j in reserve_joint], dtype=int)
     residual_ids = np.array([actuator_names.index(f"{RESIDUAL_PREFIX}{j}_{a}") for j in residual_joint
                              for a in RESIDUAL_AXES], dtype=int)
@@ -409,4 +420,5 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         joint_names=list(named(model).joint_names), actuator_names=actuator_names,
         muscle_ids=muscle_ids, exotendon_ids=exotendon_ids, reserve_ids=reserve_ids,
         reserve_joint=reserve_joint, spring_tendon_ids=springs, residual_ids=residual_ids,
-        residual_joint=residual_joint, misalignment_mm=misalignment, trial=trial)
+        residual_joint=residual_joint, misalignment_mm=misalignment, trial=trial,
+        roles=mounted_roles(spec) if path.suffix in (".yaml", ".yml") else None)

@@ -48,6 +48,19 @@ DEVICE_VALUES = ("misalignment_mm", "spring_post_mm", "k4_axial_mm", "k4_lateral
 EXOTENDON_ORIGIN_M = 0.06          # the actuators' cable exits on the base, proximal of MCP (as the finger's)
 
 
+class RolesSpec(Strict):
+    """What the finger's trials (``configs/healthy.yaml``, the experiments, ``fingerexo reproduce``) name,
+    in the host's names: a trial written for the finger then runs on the host as it is."""
+
+    muscles: dict[str, str] = Field(default_factory=dict,
+                                    description="FDSI, FDPI, EDCI, EIP -> the host's muscles of this finger")
+    held_deg: dict[str, float] = Field(default_factory=dict,
+                                       description="host joints a translated trial holds, deg (the wrist, ...)")
+    rest_offset_deg: dict[str, float] = Field(
+        default_factory=dict, description="mcp, pip, dip -> how far into flexion a translated motion starts, deg "
+                                          "(a host whose joints sit on their stops at 0)")
+
+
 class ModuleSpec(Strict):
     """One exoskeleton module: the finger of the host it goes on."""
 
@@ -57,6 +70,7 @@ class ModuleSpec(Strict):
     prefix: str = Field("", description="put before the name of every part of the module")
     topology: str = Field(A.DEFAULT_TOPOLOGY, description="strapped (links fixed to the straps) or rocking")
     design: dict[str, float] = Field(default_factory=dict, description="device values of anatomy.Design")
+    roles: RolesSpec | None = Field(None, description="the finger's names in the host's, for the finger's trials")
 
 
 class MountSpec(Strict):
@@ -204,16 +218,89 @@ def mounted_spec(path: Path | str) -> mujoco.MjSpec:
         finger = host_finger(host, module, f"{path}: modules.{k}")
         design = A.design_for(module.topology).with_values(**module.design)
         add_module(spec, host, module, finger, design)
-    spec.add_text(name=MOUNT_TEXT, data=json.dumps({"prefixes": [m.prefix for m in mount.modules]}))
+    record = {"prefixes": [m.prefix for m in mount.modules]}
+    roled = [m for m in mount.modules if m.roles is not None]
+    if roled:
+        module = roled[0]
+        record["roles"] = {"joints": dict(module.joints), **module.roles.model_dump()}
+    spec.add_text(name=MOUNT_TEXT, data=json.dumps(record))
     return spec
+
+
+def _mount_record(spec: mujoco.MjSpec) -> dict | None:
+    for text in spec.texts:
+        if text.name == MOUNT_TEXT:
+            return json.loads(text.data)
+    return None
 
 
 def mounted_prefixes(spec: mujoco.MjSpec) -> list[str] | None:
     """The module prefixes of a mounted model (``None`` for any other model)."""
-    for text in spec.texts:
-        if text.name == MOUNT_TEXT:
-            return list(json.loads(text.data)["prefixes"])
-    return None
+    record = _mount_record(spec)
+    return None if record is None else list(record["prefixes"])
+
+
+def mounted_roles(spec: mujoco.MjSpec) -> dict | None:
+    """The roles of a mounted model's first module that has them: ``joints`` and ``muscles`` (finger name
+    -> host name), ``held_deg``, ``rest_offset_deg``; ``None`` where there are none."""
+    record = _mount_record(spec)
+    return None if record is None else record.get("roles")
+
+
+def translate_trial(data: dict, roles: dict) -> dict:
+    """A trial mapping written for the finger (joints mcp/pip/dip, muscles FDSI/FDPI/EDCI/EIP) in the
+    host's names: every key and value that names a finger joint or muscle renamed, the motion started
+    ``rest_offset_deg`` into flexion, ``held_deg`` added, and the Eq. 4 and Eq. 7-8 summaries taken over
+    the finger's joints and muscles (``aggregate_joints``, ``aggregate_muscles``) unless the trial names
+    its own. Names the roles do not know are left as they are."""
+    joints, muscles = roles["joints"], roles["muscles"]
+    out = json.loads(json.dumps(data, default=str))
+
+    def renamed(mapping: dict, names: dict) -> dict:
+        return {names.get(k, k): v for k, v in mapping.items()}
+
+    trajectory = out.get("trajectory", {})
+    moved = {}
+    for name, motion in trajectory.get("joints", {}).items():
+        motion = dict(motion)
+        shift = roles["rest_offset_deg"].get(name, 0.0)
+        if shift:
+            motion["offset_deg"] = motion.get("offset_deg", motion.get("amplitude_deg", 0.0)) + shift
+        moved[joints.get(name, name)] = motion
+    if "joints" in trajectory:
+        trajectory["joints"] = moved
+    if "coupled" in trajectory:
+        trajectory["coupled"] = {joints.get(k, k): {**c, "source": joints.get(c.get("source"), c.get("source"))}
+                                 for k, c in trajectory["coupled"].items()}
+    elif "joints" in trajectory and "dip" in joints:     # the default couples DIP to PIP (paper Eq. 1)
+        trajectory["coupled"] = {joints["dip"]: {"source": joints["pip"], "ratio": 2.0 / 3.0}}
+    trajectory["held_deg"] = {**renamed(trajectory.get("held_deg", {}), joints), **roles["held_deg"]}
+    out["trajectory"] = trajectory
+    cmc = out.get("cmc", {})
+    if "weights" in cmc:
+        cmc["weights"] = renamed(cmc["weights"], joints)
+    if cmc.get("reserve_joints") is not None:
+        cmc["reserve_joints"] = [joints.get(j, j) for j in cmc["reserve_joints"]]
+    out["cmc"] = cmc
+    for key, names in (("joints", joints), ("muscles", muscles), ("excitation_bounds", muscles)):
+        if key in out:
+            out[key] = renamed(out[key], names)
+    out["aggregate_joints"] = [joints.get(j, j) for j in out.get("aggregate_joints") or ("mcp", "pip", "dip")]
+    if muscles:
+        out["aggregate_muscles"] = [muscles.get(m, m) for m in out.get("aggregate_muscles") or muscles]
+    return out
+
+
+def role_aliases(metrics: dict, roles: dict) -> dict:
+    """The metrics again under the finger's names (``rms_deg_mcp`` beside ``rms_deg_mcp2_flexion``), so that
+    what reads a finger trial's metrics (the experiments, the scorecard) reads a host's."""
+    host_to_role = {host: role for role, host in {**roles["joints"], **roles["muscles"]}.items() if host != role}
+    aliases = {}
+    for key, value in metrics.items():
+        for host, role in host_to_role.items():
+            if key.endswith("_" + host):
+                aliases.setdefault(key[: -len(host)] + role, value)
+    return {**metrics, **{k: v for k, v in aliases.items() if k not in metrics}}
 
 
 def add_module(spec: mujoco.MjSpec, host: mujoco.MjModel, module: ModuleSpec, finger: HostFinger,

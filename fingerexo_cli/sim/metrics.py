@@ -94,7 +94,9 @@ def compute_metrics(built: BuiltModel, traj: Trajectory, replayed: dict[str, np.
 
     # Eqs. 7-8 averages over groups: the finger's muscles and the device's exotendons (paper §4.3).
     exotendons = set(int(i) for i in built.exotendon_ids)
-    groups = {"muscle": [i for i in built.muscle_ids if int(i) not in exotendons],
+    chosen = built.trial.aggregate_muscles if built.trial is not None else None
+    groups = {"muscle": [i for i in built.muscle_ids if int(i) not in exotendons
+                         and (chosen is None or names[i] in chosen)],
               "exotendon": [i for i in built.muscle_ids if int(i) in exotendons]}
     for group, ids in groups.items():
         if not ids:

@@ -16,6 +16,7 @@ from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.control import CONTROLLERS
 from fingerexo_cli.errors import FingerexoError, SpecError
 from fingerexo_cli.model.build import RESIDUAL_PREFIX, BuiltModel, build_model
+from fingerexo_cli.model.hosted import role_aliases
 from fingerexo_cli.model.plausibility import plausibility_metrics
 from fingerexo_cli.names import TrialStatus
 from fingerexo_cli.sim.cmc.loop import Trajectory, run_cmc
@@ -30,6 +31,7 @@ class TrialResult:
     series: dict[str, np.ndarray] = field(default_factory=dict)
     attrs: dict[str, list[str]] = field(default_factory=dict)
     spec: TrialSpec | None = None            # the spec as run: its defaults fitted to the model
+    roles: dict | None = None                # a host's finger: its names in the host's (model.hosted)
 
 
 def reaction_joints(built: BuiltModel, traj: Trajectory) -> list[str]:
@@ -94,7 +96,9 @@ def run_trial(spec: TrialSpec, source: str = "spec", want_series: bool = True) -
     metrics.update(sim_s=float(traj.t_end_s), wall_s=float(traj.wall_s), build_s=float(built.build_s),
                    qp_suboptimal_steps=int(traj.extras.get("qp_suboptimal_steps", 0)))
     metrics.update(honest_status(metrics, spec.cmc.max_reserve_ratio, spec.cmc.max_residual_ratio))
-    result = TrialResult(metrics=metrics, spec=spec)
+    if built.roles:                   # a host's finger: its metrics under the finger's names as well
+        metrics = role_aliases(metrics, built.roles)
+    result = TrialResult(metrics=metrics, spec=spec, roles=built.roles)
     if want_series:
         result.series, result.attrs = trial_series(built, traj, replayed, joints)
     return result

@@ -109,6 +109,9 @@ def compare(healthy: dict[str, Any], impaired: dict[str, Any], bounded: tuple[st
     else:
         row["bound_active_frac"] = float("nan")
         row["no_op"] = False
+    # an edit of nothing (a stiffness scale on joints without stiffness: a host's): tracking and forces as healthy
+    same = [k for k in healthy if k.startswith(("rms_deg_", "mean_force_N_", "mean_excitation_"))]
+    row["unchanged"] = bool(same) and all(impaired.get(k) == healthy[k] for k in same)
     row["limit_torque_share"] = float(impaired.get("limit_torque_share", float("nan")))
     row["max_past_range_deg"] = float(impaired.get("max_past_range_deg", float("nan")))
     row["status"] = impaired["status"]
@@ -197,13 +200,17 @@ def _run_variants(path: Path, spec, trials: dict, validated: dict, out: Path | N
     notes: list[str] = []
     if spec.hypothesis == "iv":
         names = results[BASELINE].attrs["force_N"]
+        roles = results[BASELINE].roles
+        fdsi = roles["muscles"].get("FDSI", "FDSI") if roles else "FDSI"      # on a host, its name there
         variant = next(iter(spec.variants))
         extra["fdsi_ends_minus_middle_N"] = _early_late_share(results[variant].series, results[BASELINE].series,
-                                                              names.index("FDSI"))
+                                                              names.index(fdsi))
         comparison[variant]["fdsi_ends_minus_middle_N"] = extra["fdsi_ends_minus_middle_N"]
     for name, c in comparison.items():
         if c["no_op"]:
             notes.append(f"{name}: its excitation bounds were never active: a no-op against healthy")
+        elif c["unchanged"]:
+            notes.append(f"{name}: identical to healthy: its edit changes nothing on this model")
         if c["status"] != "ok":
             notes.append(f"{name}: status {c['status']}: {results[name].metrics['reason']}")
     holds = check_hypothesis(spec.hypothesis, comparison, extra)

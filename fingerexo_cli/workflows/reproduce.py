@@ -328,8 +328,9 @@ def experiment_findings(healthy: dict, experiments: dict[str, ExperimentResult])
             note = (note + "; " if note else "") + (f"the range stops carry {100 * share:.0f} % of a joint's "
                                                     f"torque ({c.get('max_past_range_deg', float('nan')):.1f} deg "
                                                     f"past the range at most)")
-        if c.get("status") != "ok":
-            note = (note + "; " if note else "") + f"variant status {c.get('status')}"
+        for flag, words in ((c.get("status") != "ok", f"variant status {c.get('status')}"),
+                            (c.get("unchanged", False), "identical to the healthy trial: the edit changes nothing here")):
+            note = ((note + "; " if note else "") + words) if flag else note
         add(Finding(key, section, text, paper, ours_fn(c), _holds(holds_fn(c)), note))
 
     def force_changes(c):

@@ -155,3 +155,46 @@ def test_the_healthy_motion_on_the_hand_with_its_index_module_tracks_with_the_sp
     assert m["reserve_ratio"] <= 0.1
     assert min(m[f"peak_spring_force_N_{k}"] for k in ("k1", "k2", "k3", "k4")) > 0
     assert m["mean_exotendon_force_N"] > 0 and m["limit_torque_share"] < 0.01
+
+
+def test_a_fingers_trial_runs_on_the_host_in_the_hosts_names():
+    """configs/healthy.yaml names the finger's joints and muscles; on a mount file with roles it is translated
+    into the host's names (motion, coupling, held joints, summaries) and runs as the host's own trial does;
+    its metrics also carry the finger's names (rms_deg_mcp beside rms_deg_mcp2_flexion)."""
+    from fingerexo_cli.batch.plan import load_trial
+    from fingerexo_cli.sim.trial import run_trial
+
+    shared_path("external", "myo_sim", "hand", "myohand.xml")
+    short = ["trajectory.duration_s=1"]
+    finger = run_trial(load_trial(CONFIGS / "healthy.yaml", short + [f"model={INDEX}"]), want_series=False)
+    host = run_trial(load_trial(CONFIGS / "examples" / "myohand_index_exo.yaml", short), want_series=False)
+    for role, joint in FLEXION.items():
+        # the same motion (DIP's ratio 0.6666667 in healthy.yaml, 0.6667 in the example)
+        assert finger.metrics[f"rms_deg_{joint}"] == pytest.approx(host.metrics[f"rms_deg_{joint}"], rel=1e-3)
+        assert finger.metrics[f"rms_deg_{role}"] == finger.metrics[f"rms_deg_{joint}"]
+    assert finger.metrics["mean_force_N_FDSI"] == finger.metrics["mean_force_N_FDS2"]
+    # Eqs. 7-8 over the finger's four muscles, not the hand's 39
+    four = [finger.metrics[f"mean_force_N_{m}"] for m in ("FDS2", "FDP2", "EDC2", "EIP")]
+    assert finger.metrics["mean_muscle_force_N"] == pytest.approx(np.mean(four), rel=1e-12)
+    assert finger.spec.trajectory.joints["mcp2_flexion"].offset_deg == pytest.approx(40.0)   # 10 deg off the stop
+
+
+def test_translate_renames_every_field_that_names_a_finger_joint_or_muscle():
+    from fingerexo_cli.model.hosted import translate_trial
+
+    roles = {"joints": {"mcp": "J1", "pip": "J2", "dip": "J3"}, "muscles": {"FDSI": "M1"},
+             "held_deg": {"wrist": 0.0}, "rest_offset_deg": {"mcp": 5.0}}
+    data = {"trajectory": {"joints": {"mcp": {"amplitude_deg": 30}, "pip": {"amplitude_deg": 20, "offset_deg": 25}},
+                           "coupled": {"dip": {"source": "pip", "ratio": 0.5}}, "held_deg": {"exo_prox": 0}},
+            "cmc": {"weights": {"mcp": 10}, "reserve_joints": ["pip"]}, "joints": {"dip": {"stiffness_scale": 2}},
+            "muscles": {"FDSI": {"f0_scale": 0.5}}, "excitation_bounds": {"FDSI": [0, 0.05]}}
+    out = translate_trial(data, roles)
+    assert out["trajectory"]["joints"] == {"J1": {"amplitude_deg": 30, "offset_deg": 35.0},
+                                           "J2": {"amplitude_deg": 20, "offset_deg": 25}}
+    assert out["trajectory"]["coupled"] == {"J3": {"source": "J2", "ratio": 0.5}}
+    assert out["trajectory"]["held_deg"] == {"exo_prox": 0, "wrist": 0.0}
+    assert out["cmc"] == {"weights": {"J1": 10}, "reserve_joints": ["J2"]}
+    assert out["joints"] == {"J3": {"stiffness_scale": 2}} and out["muscles"] == {"M1": {"f0_scale": 0.5}}
+    assert out["excitation_bounds"] == {"M1": [0, 0.05]}
+    assert out["aggregate_joints"] == ["J1", "J2", "J3"] and out["aggregate_muscles"] == ["M1"]
+    assert data["trajectory"]["joints"]["mcp"] == {"amplitude_deg": 30}      # the input is not changed

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from fingerexo_cli.cli import app
 from fingerexo_cli.workflows.reproduce import grid_slopes, score
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, MODELS, shared_path
 
 
 def _grid(metric_fn, status_fn=lambda k1, k2, k3, k4: "ok"):
@@ -114,6 +114,31 @@ def test_reproduce_writes_a_scorecard_with_every_finding(reproduced):
         assert key in keys, key
     assert set(table["verdict"]) <= {"holds", "departs", "calibrated", "not met"}
     assert "findings:" in output and card["n_designs"] == 16
+
+
+def test_reproduce_on_the_hand_with_its_index_module_scores_the_same_findings(reproduced, tmp_path):
+    """`fingerexo reproduce --model models/hosts/myohand_index_exo.yaml`: the finger's case study on MyoHand's
+    index finger with the module (the mount file's roles translate the trials), scored row for row as the
+    finger's; the hand's joints track and its experiments run to the end."""
+    shared_path("external", "myo_sim", "hand", "myohand.xml")
+    study = tmp_path / "small_study.yaml"
+    study.write_text(yaml.safe_dump({
+        "trial": str(CONFIGS / "healthy.yaml"), "series": "none", "time_limit_s": 300,
+        "sweep": {"design": "grid", "parameters": {"k1": [250, 750], "k2": [250, 750], "k3": [250, 1000],
+                                                   "k4": [250, 1100]}}}))
+    model = MODELS / "hosts" / "myohand_index_exo.yaml"
+    result = CliRunner().invoke(app, ["reproduce", "--model", str(model), "--out", str(tmp_path / "run"),
+                                      "--study", str(study), "--workers", "2"])
+    assert result.exit_code == 0, result.output
+    hand = json.loads((tmp_path / "run" / "scorecard.json").read_text())
+    finger = json.loads((reproduced[0] / "scorecard.json").read_text())
+    assert [f["key"] for f in hand["findings"]] == [f["key"] for f in finger["findings"]]
+    assert hand["n_designs"] == 16 and hand["model"].endswith("myohand_index_exo.yaml")
+    healthy = pd.read_parquet(tmp_path / "run" / "healthy" / "metrics.parquet").iloc[0]
+    assert healthy["status"] == "ok" and max(healthy[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) <= 2.5
+    assert healthy["reserve_ratio"] <= 0.1
+    grid = pd.read_parquet(tmp_path / "run" / "stiffness" / "metrics.parquet")
+    assert (grid["status"] == "ok").all()
 
 
 def _verdicts(out):
