@@ -86,11 +86,16 @@ JOBS: dict[str, Job] = {
         setup=[f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
                f"fingerexo reproduce --model models/finger_exo_rocking.xml --out {SCRATCH}/reproduce_rocking"]),
     "scorecard_hand": Job(
-        "the paper's findings on MyoHand's index finger with the module, beside the finger's (strapped)",
-        [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_strapped {SCRATCH}/reproduce_hand"], render="markdown",
+        "the paper's findings on MyoHand's index finger with the module, beside the finger's (both topologies)",
+        [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_strapped {SCRATCH}/reproduce_hand "
+         f"{SCRATCH}/reproduce_rocking {SCRATCH}/reproduce_hand_rocking"], render="markdown",
         setup=[f"test -f {SCRATCH}/reproduce_strapped/scorecard.json || "
                f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
-               f"fingerexo reproduce --model models/hosts/myohand_index_exo.yaml --out {SCRATCH}/reproduce_hand"]),
+               f"test -f {SCRATCH}/reproduce_rocking/scorecard.json || "
+               f"fingerexo reproduce --model models/finger_exo_rocking.xml --out {SCRATCH}/reproduce_rocking",
+               f"fingerexo reproduce --model models/hosts/myohand_index_exo.yaml --out {SCRATCH}/reproduce_hand",
+               f"fingerexo reproduce --model models/hosts/myohand_index_exo_rocking.yaml "
+               f"--out {SCRATCH}/reproduce_hand_rocking"]),
     "experiments": Job(
         "the six virtual experiments on the default patient (from the strapped reproduce run)",
         [f"{PY} docs/experiments_table.py {SCRATCH}/reproduce_strapped"], render="markdown",

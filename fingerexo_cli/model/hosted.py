@@ -36,6 +36,7 @@ import numpy as np
 from pydantic import Field
 
 from fingerexo_cli.config.base import Strict, load_yaml_as
+from fingerexo_cli.config.trial import TrajectorySpec
 from fingerexo_cli.errors import ModelError, SpecError
 from fingerexo_cli.model import anatomy as A
 from fingerexo_cli.names import EXO_JOINTS, EXOTENDONS, SPRINGS
@@ -274,7 +275,8 @@ def translate_trial(data: dict, roles: dict) -> dict:
                                  for k, c in trajectory["coupled"].items()}
     elif "joints" in trajectory and "dip" in joints:     # the default couples DIP to PIP (paper Eq. 1)
         trajectory["coupled"] = {joints["dip"]: {"source": joints["pip"], "ratio": 2.0 / 3.0}}
-    trajectory["held_deg"] = {**renamed(trajectory.get("held_deg", {}), joints), **roles["held_deg"]}
+    held = trajectory.get("held_deg", TrajectorySpec().held_deg)    # the default holds the exo joints at 0
+    trajectory["held_deg"] = {**renamed(held, joints), **roles["held_deg"]}
     out["trajectory"] = trajectory
     cmc = out.get("cmc", {})
     if "weights" in cmc:
@@ -337,7 +339,8 @@ def add_module(spec: mujoco.MjSpec, host: mujoco.MjModel, module: ModuleSpec, fi
                       contype=0, conaffinity=0, group=1, rgba=[0.2, 0.45, 0.8, 1])
         if rocking:
             link.add_joint(name=f"{p}{dict(zip(SEGMENTS, EXO_JOINTS))[seg]}", type=mujoco.mjtJoint.mjJNT_HINGE,
-                           axis=frames.vector(seg, finger.axis[seg]), damping=design.strap_damping)
+                           axis=frames.vector(seg, finger.axis[seg]), damping=design.strap_damping,
+                           limited=mujoco.mjtLimited.mjLIMITED_FALSE)
             cuff = parent.add_body(name=f"{p}cuff_{seg}")
             frames.add(f"cuff_{seg}", frames.pos[seg], rot)
             _rod(cuff, A.CUFF_MASS_KG[seg], finger.length[seg], frames.vector(seg, u[seg]),

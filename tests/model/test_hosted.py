@@ -193,8 +193,24 @@ def test_translate_renames_every_field_that_names_a_finger_joint_or_muscle():
                                            "J2": {"amplitude_deg": 20, "offset_deg": 25}}
     assert out["trajectory"]["coupled"] == {"J3": {"source": "J2", "ratio": 0.5}}
     assert out["trajectory"]["held_deg"] == {"exo_prox": 0, "wrist": 0.0}
+    unset = translate_trial({"trajectory": {"joints": {"mcp": {"amplitude_deg": 30}}}}, roles)["trajectory"]
+    assert unset["held_deg"] == {"exo_prox": 0.0, "exo_mid": 0.0, "exo_dist": 0.0, "wrist": 0.0}   # the default
     assert out["cmc"] == {"weights": {"J1": 10}, "reserve_joints": ["J2"]}
     assert out["joints"] == {"J3": {"stiffness_scale": 2}} and out["muscles"] == {"M1": {"f0_scale": 0.5}}
     assert out["excitation_bounds"] == {"M1": [0, 0.05]}
     assert out["aggregate_joints"] == ["J1", "J2", "J3"] and out["aggregate_muscles"] == ["M1"]
     assert data["trajectory"]["joints"]["mcp"] == {"amplitude_deg": 30}      # the input is not changed
+
+
+def test_the_rocking_module_adds_its_strap_hinges_and_the_fingers_trial_holds_them(host):
+    from fingerexo_cli.batch.plan import load_trial
+    from fingerexo_cli.sim.trial import run_trial
+
+    rocking = MODELS / "hosts" / "myohand_index_exo_rocking.yaml"
+    model = mounted_spec(rocking).compile()
+    assert model.njnt == host.njnt + 3 and all(model.joint(j).id >= 0 for j in ("exo_prox", "exo_mid", "exo_dist"))
+    m = run_trial(load_trial(CONFIGS / "healthy.yaml", ["trajectory.duration_s=1", f"model={rocking}"]),
+                  want_series=False).metrics
+    assert m["status"] == "ok", m["reason"]
+    assert max(m[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) <= 2.5
+    assert 0 < m["exo_angle_metric_deg"] < 30          # the links rock on their straps
