@@ -28,6 +28,8 @@ CASES = [
      "phase_deg"),
     ("nan-held", "run", "t.yaml", MODEL + "trajectory: {held_deg: {mcp: .nan}}\n", "held_deg"),
     ("duplicate-key", "run", "t.yaml", MODEL + "k1: 250\nk1: 500\n", "duplicate key 'k1'"),
+    ("misspelt-required-key", "sweep", "s.yaml", STUDY.replace("trial:", "trail:") + "sweep: {parameters: {k1: [250]}}\n",
+     "unknown key 'trail'"),
     ("empty-file", "run", "t.yaml", "", "empty"),
     ("binary-file", "run", "t.yaml", "\x00\x01\x02mujoco", "not a text file"),
     ("shorter-than-an-interval", "run", "t.yaml", MODEL + "trajectory: {duration_s: 0.001}\n",

@@ -148,8 +148,10 @@ def read_yaml(path: Path) -> dict[str, Any]:
 
 
 def describe_validation_error(path: Path | str, exc: ValidationError) -> str:
-    """One line: file, first failing field path, and what is allowed."""
-    err = exc.errors()[0]
+    """One line: file, first failing field path, and what is allowed. An unknown key comes first: a
+    misspelt required key is reported as the key the file has, not as the one it lacks."""
+    errors = exc.errors()
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     field = ".".join(str(p) for p in err["loc"]) or "(top level)"
     if err["type"] == "extra_forbidden":
         parent_loc = err["loc"][:-1]

@@ -139,7 +139,7 @@ def test_a_mount_file_with_a_wrong_name_is_one_line_naming_the_field(tmp_path):
     with pytest.raises(ModelError, match=r"modules\.0.*joints\.dip.*md9_flexion"):
         mounted_spec(bad)
     bad.write_text(text.replace("segments:", "segmnts:"))
-    with pytest.raises(SpecError, match=r"bad\.yaml: (unknown key 'modules\.0\.segmnts'|field 'modules\.0\.segments')"):
+    with pytest.raises(SpecError, match=r"bad\.yaml: unknown key 'modules\.0\.segmnts'"):
         mounted_spec(bad)
 
 
