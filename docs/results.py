@@ -117,6 +117,10 @@ JOBS: dict[str, Job] = {
          f"../shared/peers/opensim_arm26/arm26_Setup_ComputedMuscleControl.xml --out {SCRATCH}/arm26"]),
     "examples": Job(
         "the shipped examples on MyoSuite's models", [f"{PY} docs/examples_table.py"], render="markdown"),
+    "diagnose_default": Job(
+        "the discrepancy workflow's base matrix on the default patient (about 20 min on 2 cores)",
+        [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_default.json"]),
     "hand_index": Job(
         "the exoskeleton module on MyoHand's index finger: the healthy motion",
         [f"fingerexo run configs/examples/myohand_index_exo.yaml --out {SCRATCH}/hand_index > /dev/null",

@@ -31,6 +31,7 @@ import numpy as np
 
 from fingerexo_cli.config.trial import TrialSpec
 from fingerexo_cli.errors import ModelError, SpecError
+from fingerexo_cli.io.model_files import model_files
 from fingerexo_cli.io.opensim import motion_joints
 from fingerexo_cli.model import anatomy
 from fingerexo_cli.model.generate import exo_model_text
@@ -192,6 +193,18 @@ def _regenerate(spec: mujoco.MjSpec, values: dict[str, float], path: Path, sourc
     return mujoco.MjSpec.from_string(_generated_text(design))
 
 
+@functools.lru_cache(maxsize=8)
+def _mounted(path: str, stamp: tuple) -> mujoco.MjSpec:
+    return mounted_spec(path)
+
+
+def _mounted_copy(path: Path) -> mujoco.MjSpec:
+    """A mount file's spec, built once per process while its files are unchanged (the host's compile and
+    the module's placement take ~0.6 s, a hand trial's CMC less), copied for the trial's edits."""
+    stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in model_files(path))
+    return _mounted(str(Path(path).resolve()), stamp).copy()
+
+
 DEFAULT_TRACKING_WEIGHT = 1000.0     # Eq. (3)'s finger-joint weight (Agarwal et al. 2016, §3.4)
 
 
@@ -282,7 +295,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         if trial.design:
             raise SpecError(f"{source}: field 'design': {path.name} mounts the device on a host model; its "
                             "device values are the mount file's 'design' (the host's own are the host's)")
-        spec = mounted_spec(path)
+        spec = _mounted_copy(path)
         roles = mounted_roles(spec)
         names = {j.name for j in spec.joints}
         if roles and any(j not in names for j in trial.trajectory.joints if j in roles["joints"]):

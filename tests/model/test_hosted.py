@@ -214,3 +214,18 @@ def test_the_rocking_module_adds_its_strap_hinges_and_the_fingers_trial_holds_th
     assert m["status"] == "ok", m["reason"]
     assert max(m[f"rms_deg_{j}"] for j in ("mcp", "pip", "dip")) <= 2.5
     assert 0 < m["exo_angle_metric_deg"] < 30          # the links rock on their straps
+
+
+def test_a_mount_file_built_twice_in_a_process_gives_the_same_model_and_edits_do_not_leak():
+    from fingerexo_cli.batch.plan import load_trial
+    from fingerexo_cli.model.build import build_model
+
+    shared_path("external", "myo_sim", "hand", "myohand.xml")
+    trial = CONFIGS / "examples" / "myohand_index_exo.yaml"
+    first = build_model(load_trial(trial, ["k3=900"])).model
+    second = build_model(load_trial(trial)).model                # the cached spec, copied: k3 as shipped
+    again = build_model(load_trial(trial, ["k3=900"])).model
+    k3 = first.tendon("k3").id
+    assert first.tendon_stiffness[k3] == 900 and second.tendon_stiffness[k3] == A.HEALTHY_SPRINGS_N_PER_M["k3"]
+    for field in ("actuator_gainprm", "tendon_stiffness", "body_mass", "site_pos", "actuator_lengthrange"):
+        assert np.array_equal(getattr(first, field), getattr(again, field)), field
