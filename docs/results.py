@@ -130,7 +130,7 @@ JOBS: dict[str, Job] = {
         "a module on each long finger of MyoHand: all four fingers track the healthy motion",
         [f"fingerexo run configs/examples/myohand_four_exo.yaml --out {SCRATCH}/hand_four > /dev/null",
          f"{PY} docs/metrics_view.py {SCRATCH}/hand_four {HAND_METRICS} 'rms_deg_mcp*_abduction'",
-         f"fingerexo render models/hosts/myohand_four_exo.yaml --focus lunate --azimuth 200 --elevation -35 "
+         f"fingerexo render models/hosts/myohand_four_exo.yaml --focus lunate --azimuth -8 --elevation -15 "
          f"--out {SCRATCH}/hand_four/device.png"],
         clear=[f"{SCRATCH}/hand_four"], figures={f"{SCRATCH}/hand_four/device.png": "hand_four_device.png"}),
     "hand_four_sweep": Job(
