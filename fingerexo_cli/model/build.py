@@ -20,8 +20,10 @@ Edits (each a small function of the spec):
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
+from collections import OrderedDict
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -142,22 +144,6 @@ def _apply_misalignment(spec: mujoco.MjSpec, value_mm: float, source) -> float:
     return value_mm
 
 
-def _scale_optimal_length(actuator, scale: float) -> None:
-    gain = np.array(actuator.gainprm)
-    bias = np.array(actuator.biasprm)
-    r0, r1 = gain[0], gain[1]
-    lr0, lr1 = actuator.lengthrange
-    l0 = (lr1 - lr0) / (r1 - r0)
-    l_slack = lr0 - r0 * l0
-    new_l0 = scale * l0
-    new_range = ((lr0 - l_slack) / new_l0, (lr1 - l_slack) / new_l0)
-    gain[0:2] = new_range
-    actuator.gainprm = gain
-    if actuator.biastype == mujoco.mjtBias.mjBIAS_MUSCLE:
-        bias[0:2] = new_range
-        actuator.biasprm = bias
-
-
 DESIGN_TEXT = "fingerexo_design"
 
 
@@ -203,6 +189,109 @@ def _mounted_copy(path: Path) -> mujoco.MjSpec:
     the module's placement take ~0.6 s, a hand trial's CMC less), copied for the trial's edits."""
     stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in model_files(path))
     return _mounted(str(Path(path).resolve()), stamp).copy()
+
+
+_COMPILED: "OrderedDict[tuple, mujoco.MjModel]" = OrderedDict()
+_COMPILED_SIZE = 16
+
+
+def _compile(spec: mujoco.MjSpec, path: Path) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except Exception as exc:
+        raise ModelError(f"{path}: does not compile: {str(exc).splitlines()[0]}") from None
+
+
+def _structure_key(path: Path, trial: TrialSpec, misalignment, reserve_joint, residual_joint) -> tuple:
+    """What decides a compiled model's structure: the model's files (and a design's regeneration), the
+    hinge offset, the reserves and residuals this package adds, the time step. Spring stiffness, muscle
+    and joint scales are not in it: they are set on a copy of the compiled model."""
+    stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in model_files(path))
+    cmc = trial.cmc
+    return (stamp, tuple(sorted(trial.design.items())), misalignment, tuple(reserve_joint), cmc.reserve_torque_Nm,
+            cmc.reserve_limit, tuple(residual_joint), cmc.residual_force_N, cmc.residual_moment_Nm,
+            cmc.residual_limit, cmc.timestep_s)
+
+
+def _compiled(spec: mujoco.MjSpec, key: tuple, path: Path) -> mujoco.MjModel:
+    """The compiled model of ``key``, compiled once per process (a worker's cases share it)."""
+    if key in _COMPILED:
+        _COMPILED.move_to_end(key)
+        return _COMPILED[key]
+    model = _COMPILED[key] = _compile(spec, path)
+    while len(_COMPILED) > _COMPILED_SIZE:
+        _COMPILED.popitem(last=False)
+    return model
+
+
+def _edits_apply_after_compile(spec: mujoco.MjSpec, springs: dict, muscles: dict, joints: dict) -> bool:
+    """Whether the numeric edits give the same model set on the compiled one as compiled in: no muscle
+    whose length range the compiler computes (it simulates the model, stiffness included), no edited
+    joint or tendon with the higher terms of a polynomial spring or damper."""
+    for actuator in spec.actuators:
+        if actuator.gaintype == mujoco.mjtGain.mjGAIN_MUSCLE and not actuator.lengthrange[0] < actuator.lengthrange[1]:
+            return False
+    tendons, joints_by_name = _named(spec.tendons), _named(spec.joints)
+    if any(np.any(np.array(tendons[n].stiffness)[1:]) for n in springs):
+        return False
+    return not any(np.any(np.array(joints_by_name[n].stiffness)[1:]) or np.any(np.array(joints_by_name[n].damping)[1:])
+                   for n in joints)
+
+
+def _scaled_optimal_range(gain, length_range, scale: float) -> tuple[float, float]:
+    """The normalised length range (gainprm[0:2]) of a muscle whose optimal fibre length is scaled by
+    ``scale`` with its tendon slack length fixed (MuJoCo's muscle: L0 = (lr1 - lr0) / (r1 - r0))."""
+    r0, r1 = gain[0], gain[1]
+    lr0, lr1 = length_range
+    l0 = (lr1 - lr0) / (r1 - r0)
+    l_slack = lr0 - r0 * l0
+    new_l0 = scale * l0
+    return (lr0 - l_slack) / new_l0, (lr1 - l_slack) / new_l0
+
+
+def _apply_numeric_edits(model: mujoco.MjModel, springs: dict, muscles: dict, joints: dict) -> None:
+    for name, stiffness in springs.items():
+        model.tendon_stiffness[model.tendon(name).id] = stiffness
+    for name, (f0_scale, l_opt_scale) in muscles.items():
+        i = model.actuator(name).id
+        muscle_bias = model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_MUSCLE
+        if f0_scale != 1.0:
+            model.actuator_gainprm[i, 2] *= f0_scale
+            if muscle_bias:
+                model.actuator_biasprm[i, 2] *= f0_scale
+        if l_opt_scale != 1.0:
+            new_range = _scaled_optimal_range(model.actuator_gainprm[i], model.actuator_lengthrange[i], l_opt_scale)
+            model.actuator_gainprm[i, 0:2] = new_range
+            if muscle_bias:
+                model.actuator_biasprm[i, 0:2] = new_range
+    for name, (stiffness_scale, damping_scale) in joints.items():
+        j = model.joint(name).id
+        model.jnt_stiffness[j] *= stiffness_scale
+        model.dof_damping[model.jnt_dofadr[j]] *= damping_scale
+
+
+def _apply_numeric_edits_to_spec(spec: mujoco.MjSpec, springs: dict, muscles: dict, joints: dict) -> None:
+    tendons, actuators, joints_by_name = _named(spec.tendons), _named(spec.actuators), _named(spec.joints)
+    for name, value in springs.items():
+        stiffness = np.array(tendons[name].stiffness)
+        stiffness[0] = value
+        tendons[name].stiffness = stiffness
+    for name, (f0_scale, l_opt_scale) in muscles.items():
+        actuator = actuators[name]
+        gain, bias = np.array(actuator.gainprm), np.array(actuator.biasprm)
+        muscle_bias = actuator.biastype == mujoco.mjtBias.mjBIAS_MUSCLE
+        if f0_scale != 1.0:
+            gain[2] *= f0_scale
+            bias[2] *= f0_scale if muscle_bias else 1.0
+        if l_opt_scale != 1.0:
+            gain[0:2] = _scaled_optimal_range(gain, actuator.lengthrange, l_opt_scale)
+            if muscle_bias:
+                bias[0:2] = gain[0:2]
+        actuator.gainprm, actuator.biasprm = gain, bias
+    for name, (stiffness_scale, damping_scale) in joints.items():
+        joint = joints_by_name[name]
+        joint.stiffness = np.array(joint.stiffness) * stiffness_scale
+        joint.damping = np.array(joint.damping) * damping_scale
 
 
 DEFAULT_TRACKING_WEIGHT = 1000.0     # Eq. (3)'s finger-joint weight (Agarwal et al. 2016, §3.4)
@@ -319,6 +408,9 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     actuators = _named(spec.actuators)
     _check_trajectory_names(trial, joints, source)
 
+    spring_edits: dict[str, float] = {}          # numeric edits: applied to the compiled model (below)
+    muscle_edits: dict[str, tuple[float, float]] = {}
+    joint_edits: dict[str, tuple[float, float]] = {}
     prefixes = mounted_prefixes(spec) or [""]
     spring_names = [p + k for p in prefixes for k in SPRINGS]
     settings = {name: (name, getattr(trial, name)) for name in SPRINGS}
@@ -329,9 +421,7 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
                 raise SpecError(f"{source}: field '{field_name}': the model has no spring tendon '{name}'"
                                 + (f" (its springs: {', '.join(n for n in spring_names if n in tendons)})"
                                    if field_name.startswith("springs.") else ""))
-            stiffness = np.array(tendons[name].stiffness)
-            stiffness[0] = value
-            tendons[name].stiffness = stiffness
+            spring_edits[name] = float(value)
     misalignment = None
     if trial.misalignment_mm is not None:
         misalignment = _apply_misalignment(spec, trial.misalignment_mm, source)
@@ -341,24 +431,13 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
         actuator = actuators[name]
         if actuator.gaintype != mujoco.mjtGain.mjGAIN_MUSCLE:
             raise SpecError(f"{source}: field 'muscles.{name}': actuator '{name}' is not a muscle")
-        if edit.f0_scale != 1.0:
-            gain = np.array(actuator.gainprm)
-            bias = np.array(actuator.biasprm)
-            if gain[2] <= 0:
-                raise SpecError(f"{source}: field 'muscles.{name}.f0_scale': muscle '{name}' has no explicit force")
-            gain[2] *= edit.f0_scale
-            actuator.gainprm = gain
-            if actuator.biastype == mujoco.mjtBias.mjBIAS_MUSCLE:
-                bias[2] *= edit.f0_scale
-                actuator.biasprm = bias
-        if edit.l_opt_scale != 1.0:
-            _scale_optimal_length(actuator, edit.l_opt_scale)
+        if edit.f0_scale != 1.0 and np.array(actuator.gainprm)[2] <= 0:
+            raise SpecError(f"{source}: field 'muscles.{name}.f0_scale': muscle '{name}' has no explicit force")
+        muscle_edits[name] = (edit.f0_scale, edit.l_opt_scale)
 
     _check_names("joint", "joints", trial.joints, joints, source)
     for name, edit in trial.joints.items():
-        joint = joints[name]
-        joint.stiffness = np.array(joint.stiffness) * edit.stiffness_scale
-        joint.damping = np.array(joint.damping) * edit.damping_scale
+        joint_edits[name] = (edit.stiffness_scale, edit.damping_scale)
 
     tracked = list(tracked if tracked is not None else trial.cmc.weights)
     _check_names("joint", "cmc.weights", tracked, joints, source)
@@ -399,10 +478,14 @@ def build_model(trial: TrialSpec, source: Path | str = "spec", tracked: list[str
     if trial.cmc.timestep_s is not None:
         spec.option.timestep = trial.cmc.timestep_s
 
-    try:
-        model = spec.compile()
-    except Exception as exc:
-        raise ModelError(f"{path}: does not compile: {str(exc).splitlines()[0]}") from None
+    numeric = (spring_edits, muscle_edits, joint_edits)
+    if _edits_apply_after_compile(spec, *numeric):
+        key = _structure_key(path, trial, misalignment, reserve_joint, residual_joint)
+        model = copy.copy(_compiled(spec, key, path))
+        _apply_numeric_edits(model, *numeric)
+    else:                                   # a value the compiler derives from them: edit the spec, compile
+        _apply_numeric_edits_to_spec(spec, *numeric)
+        model = _compile(spec, path)
 
     actuator_names = list(named(model).actuator_names)
     ours = (RESERVE_PREFIX, RESIDUAL_PREFIX)
