@@ -121,6 +121,15 @@ JOBS: dict[str, Job] = {
         "the discrepancy workflow's base matrix on the default patient (about 20 min on 2 cores)",
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
+    "optimise": Job(
+        "design optimisation against the 2592-case grid on the default patient (about 9 min on 2 cores)",
+        [f"fingerexo sweep configs/stiffness.yaml --workers 2 --series none --out {SCRATCH}/stiffness",
+         f"{PY} benchmarks/bench_optimize.py --grid {SCRATCH}/stiffness/metrics.parquet --initial corners --n 150",
+         f"{PY} benchmarks/bench_optimize.py --grid {SCRATCH}/stiffness/metrics.parquet --initial corners --n 518"],
+        clear=[f"{SCRATCH}/stiffness"]),
+    "calibration_front": Job(
+        "the calibration's trade-off between target error and implausibility (from the kept run)",
+        [f"{PY} docs/calibration_front.py data/calibrate_plausible docs/figures/calibration_front.png --members"]),
     "hand_index": Job(
         "the exoskeleton module on MyoHand's index finger: the healthy motion",
         [f"fingerexo run configs/examples/myohand_index_exo.yaml --out {SCRATCH}/hand_index > /dev/null",
