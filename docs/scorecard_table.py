@@ -12,13 +12,18 @@ import sys
 from pathlib import Path
 
 
+def cell(value) -> str:
+    """A Markdown table cell: a '|' in the text (the paper's |d/dk3|) escaped so the row keeps its columns."""
+    return str(value).replace("|", "\\|")
+
+
 def ensemble_table(card: dict) -> None:
     """An ensemble scorecard (``reproduce --ensemble``): the central member's value, the range, holds in."""
     print("| § | finding | paper | ours (central member) | range over the members | holds in | verdict |")
     print("|---|---|---|---|---|---|---|")
     for f in card["findings"]:
         span = "" if f["ours_min"] is None or f["ours_min"] != f["ours_min"] else f"{f['ours_min']:.3g} .. {f['ours_max']:.3g}"
-        print(f"| {f['section']} | {f['finding']} | {f['paper']} | {f['ours_central']} | {span} | "
+        print(f"| {f['section']} | {cell(f['finding'])} | {cell(f['paper'])} | {cell(f['ours_central'])} | {span} | "
               f"{f['holds_in']}/{f['ensemble_size']} | **{f['verdict']}** |")
     counts: dict[str, int] = {}
     for f in card["findings"]:
@@ -41,8 +46,8 @@ def main(folders: list[str]) -> None:
         cells = []
         for row in rows:
             f = row.get(finding["key"])
-            cells += [f["ours"], f"**{f['verdict']}**"] if f else ["", ""]
-        print(f"| {finding['section']} | {finding['finding']} | {finding['paper']} | " + " | ".join(cells) + " |")
+            cells += [cell(f["ours"]), f"**{f['verdict']}**"] if f else ["", ""]
+        print(f"| {finding['section']} | {cell(finding['finding'])} | {cell(finding['paper'])} | " + " | ".join(cells) + " |")
     for name, card in zip(names, cards):
         counts: dict[str, int] = {}
         for f in card["findings"]:
