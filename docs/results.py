@@ -46,7 +46,8 @@ class Job:
 
     ``setup`` runs first (output not shown); ``shown`` are the commands a reader sees, each printed after
     a ``$`` prompt in a code block (``render="console"``), or the last one's output taken as Markdown
-    (``render="markdown"``). ``returncodes`` are the exit codes each shown command may end with."""
+    (``render="markdown"``). ``returncodes`` are the exit codes each shown command may end with. A job makes
+    every run its table reads itself (no folder of an earlier run, or of another commit, is reused)."""
 
     description: str
     shown: list[str]
@@ -89,9 +90,7 @@ JOBS: dict[str, Job] = {
         "the paper's findings on MyoHand's index finger with the module, beside the finger's (both topologies)",
         [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_strapped {SCRATCH}/reproduce_hand "
          f"{SCRATCH}/reproduce_rocking {SCRATCH}/reproduce_hand_rocking"], render="markdown",
-        setup=[f"test -f {SCRATCH}/reproduce_strapped/scorecard.json || "
-               f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
-               f"test -f {SCRATCH}/reproduce_rocking/scorecard.json || "
+        setup=[f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped",
                f"fingerexo reproduce --model models/finger_exo_rocking.xml --out {SCRATCH}/reproduce_rocking",
                f"fingerexo reproduce --model models/hosts/myohand_index_exo.yaml --out {SCRATCH}/reproduce_hand",
                f"fingerexo reproduce --model models/hosts/myohand_index_exo_rocking.yaml "
@@ -99,8 +98,7 @@ JOBS: dict[str, Job] = {
     "experiments": Job(
         "the six virtual experiments on the default patient (from the strapped reproduce run)",
         [f"{PY} docs/experiments_table.py {SCRATCH}/reproduce_strapped"], render="markdown",
-        setup=[f"test -d {SCRATCH}/reproduce_strapped/experiments || "
-               f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped"]),
+        setup=[f"fingerexo reproduce --out {SCRATCH}/reproduce_strapped"]),
     "sensitivity": Job(
         "Morris screening of the assumed values on the default patient",
         [f"{PY} docs/sensitivity_table.py {SCRATCH}/sensitivity"], render="markdown",
@@ -172,7 +170,7 @@ JOBS: dict[str, Job] = {
         "your own model, step 5: the run as OpenSim files",
         [f"fingerexo export {SCRATCH}/elbow/series.h5 --to sto --out {SCRATCH}/elbow_opensim",
          f"head -n 12 {SCRATCH}/elbow_opensim/states.sto"],
-        setup=[f"test -f {SCRATCH}/elbow/series.h5 || fingerexo run configs/tutorial/elbow.yaml --out {SCRATCH}/elbow"],
+        setup=[f"fingerexo run configs/tutorial/elbow.yaml --out {SCRATCH}/elbow"],
         clear=[f"{SCRATCH}/elbow_opensim"]),
 }
 
