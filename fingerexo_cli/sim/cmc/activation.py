@@ -100,6 +100,27 @@ def _final_activation(a0, u_free, params, chunks, rates_below_one, out):
 
 
 @njit(cache=True)
+def _reachable(a0, u_lo, u_hi, params, chunks, rates_below_one, lo_out, hi_out):
+    """Per actuator, the activations reached with ``u_lo`` and ``u_hi`` held, the smaller into ``lo_out``."""
+    clip = _clipping(a0, rates_below_one)
+    for j in range(a0.shape[0]):
+        lo = _reached(a0[j], u_lo[j], j, params, chunks, clip)
+        hi = _reached(a0[j], u_hi[j], j, params, chunks, clip)
+        lo_out[j] = _minimum(lo, hi)
+        hi_out[j] = _maximum(lo, hi)
+
+
+@njit(cache=True)
+def _current(act, ctrl, has_state, act_read, ids, out):
+    """Per actuator, its activation state, or its control where it has none."""
+    for j in range(out.shape[0]):
+        if has_state[j]:
+            out[j] = act[act_read[j]] if act.shape[0] > 0 else 0.0
+        else:
+            out[j] = ctrl[ids[j]]
+
+
+@njit(cache=True)
 def _decay_base(a0, a_target, params, out):
     """Per actuator, max(1 - dt/tau, 0) with tau at the interval's mean activation: raised to the N-th power
     by NumPy (:meth:`ActivationDynamics.excitation`), whose power of an array is not the C library's."""
@@ -160,8 +181,9 @@ class ActivationDynamics:
 
     def current(self, data: mujoco.MjData) -> np.ndarray:
         """Current activation (or the last control, for actuators without a state)."""
-        act = data.act
-        return np.where(self.has_state, act[self._act_read] if act.size else 0.0, data.ctrl[self.ids])
+        out = np.empty(len(self.ids))
+        _current(data.act, data.ctrl, self.has_state, self._act_read, self.ids, out)
+        return out
 
     def final_activation(self, a0: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Activation after the interval with constant excitation ``u`` (a vector, or rows evaluated
@@ -173,12 +195,15 @@ class ActivationDynamics:
                           self._rates_below_one, out)
         return out if np.ndim(u) == 2 else out[0]
 
-    def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = np.empty((2, len(u_lo)))
-        u[0] = u_lo
-        u[1] = u_hi
-        lo, hi = self.final_activation(a0, u)
-        return np.minimum(lo, hi), np.maximum(lo, hi)
+    def reachable(self, a0: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray,
+                  out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest and highest activations reachable over the interval from ``a0`` with excitations in
+        [``u_lo``, ``u_hi``] (into ``out``'s two arrays where given)."""
+        lo, hi = (np.empty(len(u_lo)), np.empty(len(u_lo))) if out is None else out
+        _reachable(np.ascontiguousarray(a0, dtype=float), np.ascontiguousarray(u_lo, dtype=float),
+                   np.ascontiguousarray(u_hi, dtype=float), self._params, self._chunk_steps, self._rates_below_one,
+                   lo, hi)
+        return lo, hi
 
     def excitation(self, a0: np.ndarray, a_target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray) -> np.ndarray:
         """Excitation whose final activation is ``a_target``: the first-order solution with tau at the

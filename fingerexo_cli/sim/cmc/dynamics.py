@@ -54,6 +54,7 @@ import copy
 
 import mujoco
 import numpy as np
+from numba import njit
 from scipy.linalg.lapack import dgesv as _dgesv
 
 
@@ -83,7 +84,6 @@ class Linearizer:
                 self._reduced_base = np.zeros(model.nv)
         self.mass = np.zeros((model.nv, model.nv))
         self.damping = np.zeros((model.nv, model.nv))
-        self._diagonal = np.diag_indices(model.nv)
         self.dforce_dvel = np.zeros(model.nu)
         self._force_unit_dv = np.zeros(model.nu)
         self._vel_saved = np.zeros(model.nu)
@@ -95,7 +95,6 @@ class Linearizer:
         # The forces differentiated for K need only the kinematics, tendons and actuator transmission
         # of the position stage (not the mass matrix, collisions or constraints); flexes need the rest.
         self._position_stage_light = model.nflex == 0
-        self._f_pert = np.zeros(model.nv)
         self._solve_rhs = np.zeros((model.nv, model.nu + 1))
         self.moment = np.zeros((model.nu, model.nv))
         self.force_per_unit = np.zeros(model.nu)
@@ -109,6 +108,12 @@ class Linearizer:
         self._ctrl_saved = np.zeros(model.nu)
         self._eq_jac = np.zeros((0, model.nv))
         self._eq_force = np.zeros(0)
+        # MuJoCo clamps ctrl to a limited ctrlrange; x = 0 and x = 1 are outside only where a range
+        # excludes them (a motor's [-1, 0]): only then is the clamping switched off for the two evaluations
+        limited = model.actuator_ctrllimited > 0
+        ranges = model.actuator_ctrlrange
+        self._unclamp = bool(np.any(limited & ((ranges[:, 0] > 0.0) | (ranges[:, 1] < 1.0))))
+        self._opt = model.opt
 
     def linearize(self, data: mujoco.MjData, columns: np.ndarray | None = None) -> None:
         """The map at ``data``'s state; ``columns``: the dofs whose K columns are taken this time (default
@@ -119,8 +124,10 @@ class Linearizer:
         # force at x = 0 and per unit x, the QP's variable (activation, or the control of an actuator
         # without activation state): with MuJoCo's clamping of ctrl to ctrlrange off, so that a motor whose
         # range excludes 0 or 1 (ctrlrange [-1, 0]) is still measured; the QP bounds x to the range.
-        flags = m.opt.disableflags
-        m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+        opt = self._opt
+        flags = opt.disableflags
+        if self._unclamp:
+            opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
         try:
             data.act[:] = 0.0
             data.ctrl[:] = 0.0
@@ -131,7 +138,8 @@ class Linearizer:
             mujoco.mj_fwdActuation(m, data)
             np.subtract(data.actuator_force, self.force_at_zero, out=self.force_per_unit)
         finally:
-            m.opt.disableflags = flags
+            if self._unclamp:
+                opt.disableflags = flags
         data.act[:] = self._act_saved
         data.ctrl[:] = self._ctrl_saved
         if self.horizon_s > 0.0:
@@ -156,9 +164,8 @@ class Linearizer:
             h = self.horizon_s
             mujoco.mj_fullM(m, data, self.mass)
             self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
-            self.damping[self._diagonal] -= m.dof_damping
             self._stiffness(data, columns)
-            lhs = self.mass - h * self.damping - h * h * self.stiffness
+            lhs = _interval_matrix(self.mass, self.damping, m.dof_damping, self.stiffness, h)
             self._frc[0] += h * (self.stiffness @ data.qvel)
             b = self._solve_rhs
             b[:, :-1] = self._rhs.T
@@ -229,7 +236,13 @@ class Linearizer:
             self._eq_force = data.efc_force[:n_eq].copy()
 
     def _smooth_force(self, scratch: mujoco.MjData, out: np.ndarray, m: mujoco.MjModel | None = None) -> np.ndarray:
-        m = self.model if m is None else m
+        self._position_forces(scratch, self.model if m is None else m)
+        np.subtract(scratch.qfrc_passive, scratch.qfrc_bias, out=out)
+        out += scratch.qfrc_actuator
+        return out
+
+    def _position_forces(self, scratch: mujoco.MjData, m: mujoco.MjModel) -> None:
+        """The forces K differentiates, at ``scratch``'s state, into its qfrc_passive, qfrc_bias, qfrc_actuator."""
         if self._position_stage_light:
             mujoco.mj_kinematics(m, scratch)
             mujoco.mj_comPos(m, scratch)
@@ -239,9 +252,6 @@ class Linearizer:
             mujoco.mj_fwdPosition(m, scratch)
         mujoco.mj_fwdVelocity(m, scratch)
         mujoco.mj_fwdActuation(m, scratch)
-        np.subtract(scratch.qfrc_passive, scratch.qfrc_bias, out=out)
-        out += scratch.qfrc_actuator
-        return out
 
     def _stiffness(self, data: mujoco.MjData, columns: np.ndarray | None) -> None:
         """K = d(qfrc_passive - qfrc_bias + qfrc_actuator)/dqpos at the current activations (forward
@@ -271,15 +281,38 @@ class Linearizer:
 
     def _columns(self, data: mujoco.MjData, s: mujoco.MjData, base: np.ndarray, columns: np.ndarray,
                  m: mujoco.MjModel) -> None:
-        f = self._f_pert
+        qpos, q = s.qpos, data.qpos
         for dof in columns:
             adr = self._dof_qposadr[dof]
-            s.qpos[adr] += POSITION_STEP
-            self._smooth_force(s, f, m)
-            f -= base
-            f /= POSITION_STEP
-            self.stiffness[:, dof] = f
-            s.qpos[adr] = data.qpos[adr]
+            qpos[adr] += POSITION_STEP
+            self._position_forces(s, m)
+            _difference_column(s.qfrc_passive, s.qfrc_bias, s.qfrc_actuator, base, POSITION_STEP, self.stiffness, dof)
+            qpos[adr] = q[adr]
+
+
+@njit(cache=True)
+def _difference_column(passive, bias, actuator, base, step, stiffness, dof) -> None:
+    """K's column ``dof``: ((passive - bias + actuator) - base) / step, NumPy's operations in its order."""
+    for i in range(base.shape[0]):
+        f = passive[i] - bias[i]
+        f = f + actuator[i]
+        f = f - base[i]
+        stiffness[i, dof] = f / step
+
+
+@njit(cache=True)
+def _interval_matrix(mass, damping, dof_damping, stiffness, h):
+    """A = M - T D - T^2 K with D's diagonal less the joints' damping (into ``damping``, as before), NumPy's
+    operations in its order; a new array (LAPACK's solve overwrites it)."""
+    n = mass.shape[0]
+    hh = h * h
+    out = np.empty((n, n))
+    for i in range(n):
+        damping[i, i] = damping[i, i] - dof_damping[i]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = (mass[i, j] - h * damping[i, j]) - hh * stiffness[i, j]
+    return out
 
 
 def tendons_crossing(model: mujoco.MjModel, dofs) -> np.ndarray:

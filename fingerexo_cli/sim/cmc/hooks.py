@@ -30,7 +30,10 @@ from fingerexo_cli.sim.reference import Reference
 
 
 class DeviceHook(Protocol):
-    """A device acting on the patient inside the CMC loop."""
+    """A device acting on the patient inside the CMC loop. ``acts_each_step``: whether
+    :meth:`before_substep` does anything (else the loop runs an interval's steps in one MuJoCo call)."""
+
+    acts_each_step: bool
 
     def start(self, data: mujoco.MjData, lin: Linearizer) -> tuple[np.ndarray, np.ndarray] | None: ...
     def pin(self, a_lo: np.ndarray, a_hi: np.ndarray, dyn: ActivationDynamics, a0: np.ndarray) -> None: ...
@@ -41,6 +44,8 @@ class DeviceHook(Protocol):
 
 class NoDevice:
     """No device in the loop: the CMC drives every actuator (the paper's setting)."""
+
+    acts_each_step = False
 
     def start(self, data: mujoco.MjData, lin: Linearizer) -> None:
         return None
@@ -76,6 +81,8 @@ class ControllerInLoop:
     their straps; with ``"finger"`` the finger joint angles themselves (a calibrated estimate, e.g. an
     instrumented glove). The device's moment arms R (finger joints x exotendons) are read from the model
     at the initial pose (pulleys: constant)."""
+
+    acts_each_step = True
 
     def __init__(self, built: BuiltModel, data: mujoco.MjData, device, reference: Reference, interval: float):
         m = built.model

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from fingerexo_cli.config.trial import CMCSettings
 from fingerexo_cli.errors import SpecError
@@ -232,16 +233,57 @@ def run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_
 
 def _failure(traj: Trajectory, k: int, data: mujoco.MjData, problem: Problem, cmc: CMCSettings) -> str | None:
     """Why the trial ends at interval ``k`` (non-finite state, tracking error past the limit), or None."""
-    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+    finite, worst, worst_at = _tracking_check(data.qpos, data.qvel, problem.qadr, traj.q_ref[k], problem.primary_mask)
+    if not finite:
         return f"state diverged (non-finite) at t = {data.time:.3f} s"
-    err = np.abs(data.qpos[problem.qadr] - traj.q_ref[k])
-    mask = problem.primary_mask
-    worst = err[mask].max() if mask.any() else 0.0
     if worst > np.deg2rad(cmc.error_limit_deg):
-        j = problem.tracked[int(np.argmax(np.where(mask, err, -1)))]
-        return (f"tracking error {np.rad2deg(worst):.1f} deg at {j} exceeds {cmc.error_limit_deg:g} deg "
-                f"at t = {traj.time_s[k]:.3f} s")
+        return (f"tracking error {np.rad2deg(worst):.1f} deg at {problem.tracked[worst_at]} exceeds "
+                f"{cmc.error_limit_deg:g} deg at t = {traj.time_s[k]:.3f} s")
     return None
+
+
+@njit(cache=True)
+def _tracking_check(qpos, qvel, qadr, q_ref, primary):
+    """(every position and velocity finite, the largest |q - q_ref| over the primary joints (0 without
+    one), the first joint where it is)."""
+    for x in qpos:
+        if not np.isfinite(x):
+            return False, 0.0, -1
+    for x in qvel:
+        if not np.isfinite(x):
+            return False, 0.0, -1
+    worst, worst_at = -1.0, -1
+    for i in range(qadr.shape[0]):
+        if primary[i]:
+            e = abs(qpos[qadr[i]] - q_ref[i])
+            if e > worst:
+                worst, worst_at = e, i
+    return True, (worst if worst_at >= 0 else 0.0), worst_at
+
+
+@njit(cache=True)
+def _qp_inputs(qacc_per_unit, qacc0, x_ids, rows, var_scale, ref_qdd, ref_qd, ref_q, qvel, qpos, dofs, qadr,
+               kv, kp, gain, rhs) -> None:
+    """The QP's G (rows x variables: qacc per unit of each column, scaled) and the tracked rows of its
+    right-hand side, qdd* - qdd0, with qdd* = qdd_ref + kv (qd_ref - qd) + kp (q_ref - q) (step 1 of the
+    module docstring). ``rhs``'s rows past the tracked joints (a free root's) are the caller's."""
+    for r in range(rows.shape[0]):
+        for c in range(x_ids.shape[0]):
+            gain[r, c] = qacc_per_unit[x_ids[c], rows[r]] * var_scale[c]
+    for i in range(dofs.shape[0]):
+        desired = ref_qdd[i] + kv * (ref_qd[i] - qvel[dofs[i]])
+        desired = desired + kp * (ref_q[i] - qpos[qadr[i]])
+        rhs[i] = desired - qacc0[rows[i]]
+
+
+@njit(cache=True)
+def _bounds_binding(ctrl, muscles, u_lo, u_hi, bound_limits, out) -> None:
+    """Per muscle: True where its excitation sits at a bound narrower than [0, 1] (within 1e-9)."""
+    for j in range(muscles.shape[0]):
+        u = ctrl[muscles[j]]
+        at_top = (u >= u_hi[j] - 1e-9) and (u_hi[j] < 1.0)
+        at_bottom = (u <= u_lo[j] + 1e-9) and (u_lo[j] > 0.0)
+        out[muscles[j]] = bound_limits[j] and (at_top or at_bottom)
 
 
 def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration_s: float,
@@ -278,7 +320,13 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         hook.start(data, lin)
     hook.command(data)
 
-    gain_index = np.ix_(problem.x_ids, rows)
+    x_ids, var_scale = problem.x_ids, problem.var_scale
+    kv, kp = float(cmc.kv), float(cmc.kp)
+    gain = np.empty((len(x_ids), len(rows))).T      # the layout NumPy's transpose gave it (G x is BLAS's on it)
+    rhs = np.empty(len(rows))
+    x_lo, x_hi = problem.bounds(problem.u_lo, problem.u_hi)    # the reserves' part is fixed
+    a_lo, a_hi = x_lo[:n_mus], x_hi[:n_mus]                     # views: the muscles' part, each interval
+    substeps_at_once = not hook.acts_each_step
     clock = time.perf_counter
     t_mujoco = t_qp = t_lin = 0.0
     n_suboptimal = 0
@@ -298,18 +346,17 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         # K's columns: the joints the reference moves, and a held one where it is off its reference
         lin.linearize(data, dofs[~held | (np.abs(data.qpos[qadr] - ref_q[k]) > held_error_rad)] if any_held else None)
         t_lin += clock() - t0
-        qdd_des = ref_qdd[k] + cmc.kv * (ref_qd[k] - data.qvel[dofs]) + cmc.kp * (ref_q[k] - data.qpos[qadr])
+        _qp_inputs(lin.qacc_per_unit, lin.qacc0, x_ids, rows, var_scale, ref_qdd[k], ref_qd[k], ref_q[k],
+                   data.qvel, data.qpos, dofs, qadr, kv, kp, gain, rhs)
         if root_drift is not None:            # a free root is held at its initial pose by its residuals
             e = root_error(data)
             root_drift[k] = np.linalg.norm(e[0:3]), np.linalg.norm(e[3:6])
-            qdd_des = np.concatenate([qdd_des, cmc.kp * e - cmc.kv * data.qvel[root_dofs]])
-        gain = lin.qacc_per_unit[gain_index].T * problem.var_scale
-        rhs = qdd_des - lin.qacc0[rows]
+            rhs[n_tracked:] = (cmc.kp * e - cmc.kv * data.qvel[root_dofs]) - lin.qacc0[root_dofs]
         a0 = dyn.current(data)
-        a_lo, a_hi = dyn.reachable(a0, problem.u_lo, problem.u_hi)
+        dyn.reachable(a0, problem.u_lo, problem.u_hi, out=(a_lo, a_hi))
         hook.pin(a_lo, a_hi, dyn, a0)       # a device is a known input: the QP solves the muscles' share
         t0 = clock()
-        result = qp.solve(gain, rhs, *problem.bounds(a_lo, a_hi), row_weights, problem.cost)
+        result = qp.solve(gain, rhs, x_lo, x_hi, row_weights, problem.cost)
         t_qp += clock() - t0
         if not result.ok:
             traj.status, traj.reason = "infeasible", f"QP {result.status} at t = {traj.time_s[k]:.3f} s"
@@ -317,11 +364,9 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         n_suboptimal += result.suboptimal
         data.ctrl[muscles] = dyn.excitation(a0, result.x[:n_mus], problem.u_lo, problem.u_hi)
         hook.command(data)                  # the exotendons follow the device, not the QP
-        u = data.ctrl[muscles]
         data.ctrl[reserves] = result.x[n_mus:] / problem.r_gear
         traj.qacc_error[k] = result.error[:n_tracked]
-        traj.bound_active[k, muscles] = bound_limits & ((u >= problem.u_hi - 1e-9) & (problem.u_hi < 1.0)
-                                                        | (u <= problem.u_lo + 1e-9) & (problem.u_lo > 0.0))
+        _bounds_binding(data.ctrl, muscles, problem.u_lo, problem.u_hi, bound_limits, traj.bound_active[k])
 
         t0 = clock()
         hook.before_substep(data, lin)
@@ -333,10 +378,14 @@ def _run_cmc(built: BuiltModel, cmc: CMCSettings, reference: Reference, duration
         traj.activation[k, muscles] = a0
         traj.active_force[k] = lin.force_per_unit * traj.activation[k]
         t0 = clock()
-        for _ in range(n_sub - 1):
-            mujoco.mj_step1(m, data)
-            hook.before_substep(data, lin)
-            mujoco.mj_step2(m, data)
+        if substeps_at_once:                # mj_step's n steps are mj_step1 + mj_step2 n times, bit for bit
+            if n_sub > 1:
+                mujoco.mj_step(m, data, nstep=n_sub - 1)
+        else:
+            for _ in range(n_sub - 1):
+                mujoco.mj_step1(m, data)
+                hook.before_substep(data, lin)
+                mujoco.mj_step2(m, data)
         lin.note_equality_force(data)
         t_mujoco += clock() - t0
         k_done = k + 1

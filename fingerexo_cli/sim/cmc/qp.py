@@ -34,10 +34,13 @@ from __future__ import annotations
 import signal
 from dataclasses import dataclass
 
+import math
+
 import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from numba import njit
 
 from fingerexo_cli.errors import SpecError
 
@@ -145,6 +148,86 @@ def _failed(n_x: int, n_t: int, status: str) -> QPResult:
     return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan), status=status, ok=False)
 
 
+def _f8(x) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array (no copy where it is one already)."""
+    return x if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.flags.c_contiguous else \
+        np.ascontiguousarray(x, dtype=np.float64)
+
+
+@njit(cache=True)
+def _np_max(a: float, b: float) -> float:
+    """NumPy's clip lower step: a if a is NaN, else (a if a > b else b)."""
+    if a != a:
+        return a
+    return a if a > b else b
+
+
+@njit(cache=True)
+def _np_min(a: float, b: float) -> float:
+    """NumPy's clip upper step: a if a is NaN, else (a if a < b else b)."""
+    if a != a:
+        return a
+    return a if a < b else b
+
+
+@njit(cache=True)
+def _least_distance_form(gain, rhs, x_lo, x_hi, weights, cost, hard, a, lower, upper, sense, root_c, x_top) -> bool:
+    """The least-distance form of the module docstring into ``a``, ``lower``, ``upper``, ``sense`` (DAQP's
+    arrays), ``root_c`` = sqrt(2c) and ``x_top`` (x_hi, or x_lo where pinned); True where ``sense`` changed.
+    Operation by operation the NumPy expressions it replaced (s_j = max(max_i |G_ji|, 1e-12), NaN kept),
+    so the form is the same to the last bit; compiled because its arrays are a dozen long and NumPy's
+    per-call cost was ~40 us of a ~55 us solve."""
+    n_t, n_x = gain.shape
+    changed = False
+    for j in range(n_x):
+        root_c[j] = math.sqrt(2.0 * cost[j])
+        pinned = x_hi[j] <= x_lo[j]
+        lower[j] = root_c[j] * x_lo[j]
+        x_top[j] = x_lo[j] if pinned else x_hi[j]
+        upper[j] = root_c[j] * x_top[j]
+        flag = 5 if pinned else 0
+        if sense[j] != flag:
+            sense[j] = flag
+            changed = True
+    for i in range(n_t):
+        s = abs(gain[i, 0])
+        for j in range(1, n_x):
+            g = abs(gain[i, j])
+            if s != s or g != g:
+                s = s + g
+            elif g > s:
+                s = g
+        if not (s != s) and s < 1e-12:
+            s = 1e-12
+        for j in range(n_x):
+            a[i, j] = gain[i, j] / (s * root_c[j])
+        used = weights[i] > 0
+        for l in range(n_t):
+            a[i, n_x + l] = 0.0
+        if used and not hard[i]:
+            a[i, n_x + i] = 1.0 / (math.sqrt(2.0 * weights[i]) * s)
+        row = rhs[i] / s
+        lower[n_x + i] = row if used else -1e30
+        upper[n_x + i] = row if used else 1e30
+        flag = 5 if used else 0
+        if sense[n_x + i] != flag:
+            sense[n_x + i] = flag
+            changed = True
+    return changed
+
+
+@njit(cache=True)
+def _from_least_distance(z, root_c, x_lo, x_top, x) -> bool:
+    """x = clip(z[:n_x] / sqrt(2c), x_lo, x_top) into ``x`` (NumPy's clip, bit for bit); False where a
+    value of z is not finite."""
+    for j in range(z.shape[0]):
+        if not np.isfinite(z[j]):
+            return False
+    for j in range(x.shape[0]):
+        x[j] = _np_min(_np_max(z[j] / root_c[j], x_lo[j]), x_top[j])
+    return True
+
+
 class DaqpQP:
     """Eq. (3) by DAQP on the least-distance form of the module docstring. One DAQP workspace is set up
     on the first solve and updated after: it keeps its working set (the constraints active in the last
@@ -163,7 +246,9 @@ class DaqpQP:
         self._a = np.zeros((n_t, n))             # the rows; the first n_x constraints are x's bounds
         self._upper = np.zeros(n_x + n_t)
         self._lower = np.zeros(n_x + n_t)
-        self._sense = np.zeros(n_x + n_t, dtype=np.int32)
+        self._sense = np.full(n_x + n_t, -1, dtype=np.int32)    # -1: no form set up yet
+        self._root_c = np.zeros(n_x)             # sqrt(2 c)
+        self._x_top = np.zeros(n_x)              # x's upper bounds, a pinned variable's at its lower
         self._workspace = None
         self._fallback: TrackingQP | None = None
         self.stats = {"daqp": 0, "osqp": 0}
@@ -172,25 +257,15 @@ class DaqpQP:
               weights: np.ndarray, cost: np.ndarray) -> QPResult:
         """``gain`` (n_t, n_x) = G; ``rhs`` = qdd* - qdd0; ``cost`` per x (1 in Eq. 3)."""
         n_x = self.n_x
-        scale = _row_scale(gain)
-        root_c = np.sqrt(2.0 * cost)
-        used = weights > 0
-        np.divide(gain, scale[:, None] * root_c, out=self._a[:, :n_x])
-        soft = used & ~self._hard
-        e_coef = np.zeros(self.n_t)
-        e_coef[soft] = 1.0 / (np.sqrt(2.0 * weights[soft]) * scale[soft])
-        self._a[:, n_x:] = np.diag(e_coef)
-        pinned = x_hi <= x_lo                # held at x_lo (a device's exotendon; or bounds crossed by rounding)
-        np.multiply(root_c, x_lo, out=self._lower[:n_x])
-        np.multiply(root_c, np.where(pinned, x_lo, x_hi), out=self._upper[:n_x])
-        row = rhs / scale
-        self._lower[n_x:] = np.where(used, row, -1e30)
-        self._upper[n_x:] = np.where(used, row, 1e30)
-        # equalities: the rows, and a pinned variable (lo == hi: a device's exotendon)
-        sense = np.concatenate([np.where(pinned, 5, 0), np.where(used, 5, 0)]).astype(np.int32)
+        # gain keeps its memory layout (the loop's is a transpose): G x below is then NumPy's on the same array
+        gain = np.asarray(gain, dtype=np.float64)
+        rhs, x_lo, x_hi, weights, cost = _f8(rhs), _f8(x_lo), _f8(x_hi), _f8(weights), _f8(cost)
+        root_c, x_top = self._root_c, self._x_top
+        # equalities (sense 5): the rows, and a pinned variable (lo == hi: a device's exotendon)
+        changed = _least_distance_form(gain, rhs, x_lo, x_hi, weights, cost, self._hard, self._a, self._lower,
+                                       self._upper, self._sense, root_c, x_top)
         flag = 1
-        if self._workspace is None or not np.array_equal(sense, self._sense):
-            self._sense = sense
+        if self._workspace is None or changed:
             self._workspace = self._daqp.Model()
             flag = self._workspace.setup(self._h, self._f, self._a, self._upper, self._lower, self._sense.copy())[0]
             settings = self._workspace.settings
@@ -200,11 +275,11 @@ class DaqpQP:
             self._workspace.update(A=self._a, bupper=self._upper, blower=self._lower)
         if flag == 1:             # (a setup that fails, -1 for bounds it finds infeasible, leaves no model to solve)
             z, _, flag, _ = self._workspace.solve()
-        if flag != 1 or not np.all(np.isfinite(z)):
+        x = np.empty(n_x)
+        if flag != 1 or not _from_least_distance(np.asarray(z, dtype=float), root_c, x_lo, x_top, x):
             self._workspace = None
-            return self._with_osqp(gain, rhs, x_lo, np.where(pinned, x_lo, x_hi), weights, cost)
+            return self._with_osqp(gain, rhs, x_lo, x_top.copy(), weights, cost)
         self.stats["daqp"] += 1
-        x = np.clip(np.asarray(z)[:n_x] / root_c, x_lo, np.where(pinned, x_lo, x_hi))
         return QPResult(x=x, error=rhs - gain @ x, status="solved (daqp)", ok=True)
 
     def _with_osqp(self, *args) -> QPResult:
