@@ -55,7 +55,6 @@ import copy
 import mujoco
 import numpy as np
 from numba import njit
-from scipy.linalg.lapack import dgesv as _dgesv
 
 
 VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
@@ -82,6 +81,8 @@ class Linearizer:
                 self._on_reduced[np.asarray(frequent_dofs, int)] = True
                 self._reduced_data = mujoco.MjData(self._reduced)
                 self._reduced_base = np.zeros(model.nv)
+        split = self._on_reduced[self._k_dofs]
+        self._k_split = (self._k_dofs[split], self._k_dofs[~split])      # default columns: reduced model, full
         self.mass = np.zeros((model.nv, model.nv))
         self.damping = np.zeros((model.nv, model.nv))
         self.dforce_dvel = np.zeros(model.nu)
@@ -95,7 +96,6 @@ class Linearizer:
         # The forces differentiated for K need only the kinematics, tendons and actuator transmission
         # of the position stage (not the mass matrix, collisions or constraints); flexes need the rest.
         self._position_stage_light = model.nflex == 0
-        self._solve_rhs = np.zeros((model.nv, model.nu + 1))
         self.moment = np.zeros((model.nu, model.nv))
         self.force_per_unit = np.zeros(model.nu)
         self.force_at_zero = np.zeros(model.nu)
@@ -146,41 +146,34 @@ class Linearizer:
             # d(actuator force)/d(actuator velocity) at the current activations: every actuator's force
             # depends on its own velocity only, so one perturbed call gives them all.
             mujoco.mj_fwdActuation(m, data)
-            self._force_unit_dv[:] = data.actuator_force
-            np.subtract(data.qfrc_passive, data.qfrc_bias, out=self._f_base)
-            self._f_base += data.qfrc_actuator      # K's base point: the forces at the current state
-            self._vel_saved[:] = data.actuator_velocity
-            data.actuator_velocity[:] += VELOCITY_STEP
+            # K's base point (the forces at the current state), then the velocity probe
+            _velocity_probe(data.actuator_force, data.qfrc_passive, data.qfrc_bias, data.qfrc_actuator,
+                            data.actuator_velocity, self._force_unit_dv, self._f_base, self._vel_saved, VELOCITY_STEP)
             mujoco.mj_fwdActuation(m, data)
-            self.dforce_dvel[:] = (data.actuator_force - self._force_unit_dv) / VELOCITY_STEP
-            data.actuator_velocity[:] = self._vel_saved
+            _velocity_slope(data.actuator_force, self._force_unit_dv, data.actuator_velocity, self._vel_saved,
+                            VELOCITY_STEP, self.dforce_dvel)
 
         mujoco.mju_sparse2dense(self.moment, data.actuator_moment, data.moment_rownnz,
                                 data.moment_rowadr, data.moment_colind)
-        np.multiply(self.moment, self.force_per_unit[:, None], out=self._rhs)
-        self._frc[0] = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied + data.qfrc_constraint
-                        + self.force_at_zero @ self.moment)
         if self.horizon_s > 0.0:
             h = self.horizon_s
+            _constant_force(data.qfrc_passive, data.qfrc_bias, data.qfrc_applied, data.qfrc_constraint,
+                            self.force_at_zero @ self.moment, self._frc[0])
             mujoco.mj_fullM(m, data, self.mass)
-            self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
             self._stiffness(data, columns)
-            lhs = _interval_matrix(self.mass, self.damping, m.dof_damping, self.stiffness, h)
-            self._frc[0] += h * (self.stiffness @ data.qvel)
-            b = self._solve_rhs
-            b[:, :-1] = self._rhs.T
-            b[:, -1] = self._frc[0]
             n_eq = self._equality_rows(data)
-            if n_eq:
-                b = np.hstack([b, self._eq_jac.T])
-            _, _, solved, info = _dgesv(lhs, b, overwrite_a=True)
-            if info != 0:
-                raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K")
-            self.qacc_per_unit[:] = solved[:, :m.nu].T
-            self.qacc0[:] = solved[:, m.nu]
+            try:
+                solved = _interval_solve(self.mass, self.moment, self.dforce_dvel, m.dof_damping, self.stiffness,
+                                         self.force_per_unit, self._frc[0], data.qvel, h, self._eq_jac[:n_eq],
+                                         self.damping, self.qacc_per_unit, self.qacc0)
+            except np.linalg.LinAlgError:
+                raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K") from None
             if n_eq:
                 self._project(data, solved[:, m.nu + 1:])
         else:
+            np.multiply(self.moment, self.force_per_unit[:, None], out=self._rhs)
+            self._frc[0] = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied + data.qfrc_constraint
+                            + self.force_at_zero @ self.moment)
             mujoco.mj_solveM(m, data, self.qacc_per_unit, self._rhs)
             mujoco.mj_solveM(m, data, self._qacc0, self._frc)
             self.qacc0[:] = self._qacc0[0]
@@ -259,25 +252,28 @@ class Linearizer:
         if not self._simple_dofs:
             self.stiffness[:] = 0.0
             return
-        columns = self._k_dofs if columns is None else columns
-        if len(columns) < len(self._k_dofs):
-            self.stiffness[:] = 0.0
-        on_reduced = self._on_reduced[columns]
-        if on_reduced.any():
+        if columns is None:
+            on_reduced_columns, full_columns = self._k_split
+        else:
+            if len(columns) < len(self._k_dofs):
+                self.stiffness[:] = 0.0
+            on_reduced = self._on_reduced[columns]
+            on_reduced_columns, full_columns = columns[on_reduced], columns[~on_reduced]
+        if len(on_reduced_columns):
             r, s = self._reduced, self._reduced_data
             s.qpos[:] = data.qpos
             s.qvel[:] = data.qvel
             s.act[:] = data.act
             s.ctrl[:] = data.ctrl
-            self._columns(data, s, self._smooth_force(s, self._reduced_base, r), columns[on_reduced], r)
-        if not on_reduced.all():
+            self._columns(data, s, self._smooth_force(s, self._reduced_base, r), on_reduced_columns, r)
+        if len(full_columns):
             s = self._scratch
             s.qpos[:] = data.qpos
             s.qvel[:] = data.qvel
             s.act[:] = data.act
             s.ctrl[:] = data.ctrl
             # base: data's own forces, after mj_step1 (set in linearize)
-            self._columns(data, s, self._f_base, columns[~on_reduced], self.model)
+            self._columns(data, s, self._f_base, full_columns, self.model)
 
     def _columns(self, data: mujoco.MjData, s: mujoco.MjData, base: np.ndarray, columns: np.ndarray,
                  m: mujoco.MjModel) -> None:
@@ -291,6 +287,75 @@ class Linearizer:
 
 
 @njit(cache=True)
+def _velocity_probe(force, passive, bias, qfrc_actuator, velocity, force_saved, base, velocity_saved, step) -> None:
+    """Keep the actuator forces and velocities, K's base point (passive - bias + actuator) into ``base``,
+    and move every actuator velocity by ``step``."""
+    for i in range(force.shape[0]):
+        force_saved[i] = force[i]
+    for i in range(base.shape[0]):
+        base[i] = (passive[i] - bias[i]) + qfrc_actuator[i]
+    for i in range(velocity.shape[0]):
+        velocity_saved[i] = velocity[i]
+        velocity[i] = velocity[i] + step
+
+
+@njit(cache=True)
+def _velocity_slope(force, force_saved, velocity, velocity_saved, step, out) -> None:
+    """d(force)/d(velocity) = (force - force_saved) / step into ``out``; the velocities put back."""
+    for i in range(force.shape[0]):
+        out[i] = (force[i] - force_saved[i]) / step
+        velocity[i] = velocity_saved[i]
+
+
+@njit(cache=True)
+def _constant_force(passive, bias, applied, constraint, at_zero, out) -> None:
+    """passive - bias + applied + constraint + R^T b (``at_zero``: R^T times the actuator forces at x = 0,
+    NumPy's product: for one dof its vector product is not numba's), in NumPy's order."""
+    for i in range(out.shape[0]):
+        out[i] = (((passive[i] - bias[i]) + applied[i]) + constraint[i]) + at_zero[i]
+
+
+@njit(cache=True)
+def _interval_solve(mass, moment, dforce_dvel, dof_damping, stiffness, force_per_unit, constant, qvel, h, eq_jac,
+                    damping, qacc_per_unit, qacc0):
+    """The interval map of the module docstring: D = R^T diag(df/dv) R - joint damping (into ``damping``),
+    A = M - T D - T^2 K, and A^-1 [R^T g_i ..., f0 + T K v, J^T] (``constant`` updated to f0 + T K v); the
+    actuators' columns into ``qacc_per_unit`` (rows), the constant's into ``qacc0``; returns the solution.
+    NumPy's and LAPACK's operations in the order and memory layout the NumPy code used (the product's
+    temporary Fortran-ordered, as NumPy's transpose made it), so the map is the same to the last bit."""
+    nu, nv = moment.shape
+    weighted = np.empty((nu, nv)).T
+    for i in range(nv):
+        for a in range(nu):
+            weighted[i, a] = moment[a, i] * dforce_dvel[a]
+    damping[:, :] = weighted @ moment
+    for i in range(nv):
+        damping[i, i] = damping[i, i] - dof_damping[i]
+    hh = h * h
+    lhs = np.empty((nv, nv))
+    for i in range(nv):
+        for j in range(nv):
+            lhs[i, j] = (mass[i, j] - h * damping[i, j]) - hh * stiffness[i, j]
+    stiffness_velocity = stiffness @ qvel
+    n_eq = eq_jac.shape[0]
+    b = np.empty((nv, nu + 1 + n_eq))
+    for i in range(nv):
+        constant[i] = constant[i] + h * stiffness_velocity[i]
+        for a in range(nu):
+            b[i, a] = moment[a, i] * force_per_unit[a]
+        b[i, nu] = constant[i]
+        for e in range(n_eq):
+            b[i, nu + 1 + e] = eq_jac[e, i]
+    solved = np.linalg.solve(lhs, b)
+    for a in range(nu):
+        for i in range(nv):
+            qacc_per_unit[a, i] = solved[i, a]
+    for i in range(nv):
+        qacc0[i] = solved[i, nu]
+    return solved
+
+
+@njit(cache=True)
 def _difference_column(passive, bias, actuator, base, step, stiffness, dof) -> None:
     """K's column ``dof``: ((passive - bias + actuator) - base) / step, NumPy's operations in its order."""
     for i in range(base.shape[0]):
@@ -298,21 +363,6 @@ def _difference_column(passive, bias, actuator, base, step, stiffness, dof) -> N
         f = f + actuator[i]
         f = f - base[i]
         stiffness[i, dof] = f / step
-
-
-@njit(cache=True)
-def _interval_matrix(mass, damping, dof_damping, stiffness, h):
-    """A = M - T D - T^2 K with D's diagonal less the joints' damping (into ``damping``, as before), NumPy's
-    operations in its order; a new array (LAPACK's solve overwrites it)."""
-    n = mass.shape[0]
-    hh = h * h
-    out = np.empty((n, n))
-    for i in range(n):
-        damping[i, i] = damping[i, i] - dof_damping[i]
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = (mass[i, j] - h * damping[i, j]) - hh * stiffness[i, j]
-    return out
 
 
 def tendons_crossing(model: mujoco.MjModel, dofs) -> np.ndarray:
