@@ -447,19 +447,28 @@ def limit_torque(m: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.
     """Generalised force (N m per dof) of the hinge and slide range stops in ``data``'s last constraint
     solve, into ``out``: each active limit row's force f >= 0 along its Jacobian, +1 at the lower end
     (distance q - lo), -1 at the upper (hi - q)."""
-    out[:] = 0.0
     n = int(data.nefc)
     if n == 0:
+        out[:] = 0.0
         return out
-    efc_id, efc_force = data.efc_id, data.efc_force
-    for row in np.flatnonzero(data.efc_type[:n] == _LIMIT_JOINT):  # a few rows: scalar reads, no per-call arrays
-        joint = efc_id[row]
-        if m.jnt_type[joint] < _SLIDE:
-            continue
-        lo, hi = m.jnt_range[joint]
-        sign = 1.0 if data.qpos[m.jnt_qposadr[joint]] < 0.5 * (lo + hi) else -1.0
-        out[m.jnt_dofadr[joint]] += sign * efc_force[row]
+    _limit_torque(data.efc_type, data.efc_id, data.efc_force, n, m.jnt_type, m.jnt_range, m.jnt_qposadr,
+                  m.jnt_dofadr, data.qpos, out)
     return out
+
+
+@njit(cache=True)
+def _limit_torque(efc_type, efc_id, efc_force, n, jnt_type, jnt_range, jnt_qposadr, jnt_dofadr, qpos, out) -> None:
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for row in range(n):
+        if efc_type[row] != _LIMIT_JOINT:
+            continue
+        joint = efc_id[row]
+        if jnt_type[joint] < _SLIDE:
+            continue
+        lo, hi = jnt_range[joint, 0], jnt_range[joint, 1]
+        sign = 1.0 if qpos[jnt_qposadr[joint]] < 0.5 * (lo + hi) else -1.0
+        out[jnt_dofadr[joint]] += sign * efc_force[row]
 
 
 def _truncate(traj: Trajectory, n: int) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from fingerexo_cli.sim.cmc.loop import Trajectory
 from fingerexo_cli.model.build import BuiltModel
@@ -36,15 +37,50 @@ class TendonTensions:
         self.spatial = spatial
         self.actuator_on_tendon = [np.where((model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_TENDON))
                                             & (model.actuator_trnid[:, 0] == t))[0] for t in range(model.ntendon)]
+        # tendons pulled by one actuator (every one in the shipped models): one product each, taken together
+        single = [t for t, acts in enumerate(self.actuator_on_tendon) if acts.size == 1]
+        self._single_tendon = np.array(single, dtype=int)
+        self._single_actuator = np.array([self.actuator_on_tendon[t][0] for t in single], dtype=int)
+        self._single_gear = model.actuator_gear[self._single_actuator, 0].copy()
+        self._several = [(t, acts) for t, acts in enumerate(self.actuator_on_tendon) if acts.size > 1]
 
-    def tensions(self, data: mujoco.MjData) -> np.ndarray:
+    def tensions(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
+        """Every tendon's tension at ``data``'s state (N), into ``out`` where given."""
         m = self.model
-        length, (low, high) = data.ten_length, m.tendon_lengthspring.T     # MuJoCo's spring: a deadband [low, high]
-        tension = m.tendon_stiffness * (np.minimum(length - low, 0.0) + np.maximum(length - high, 0.0))
-        for t, acts in enumerate(self.actuator_on_tendon):
-            if acts.size:
-                tension[t] -= float(data.actuator_force[acts] @ m.actuator_gear[acts, 0])
-        return np.where(self.spatial, tension, 0.0)
+        tension = np.empty(m.ntendon) if out is None else out
+        # MuJoCo's spring: a deadband [low, high]
+        _spring_and_single_pulls(m.tendon_stiffness, m.tendon_lengthspring, data.ten_length, self._single_tendon,
+                                 self._single_actuator, self._single_gear, data.actuator_force, tension)
+        for t, acts in self._several:
+            tension[t] -= float(data.actuator_force[acts] @ m.actuator_gear[acts, 0])
+        tension[~self.spatial] = 0.0
+        return tension
+
+
+@njit(cache=True)
+def _spring_and_single_pulls(stiffness, lengthspring, length, tendons, actuators, gear, force, out) -> None:
+    """k (min(L - L_low, 0) + max(L - L_high, 0)) per tendon, less actuator force x gear on the tendons one
+    actuator pulls: NumPy's operations in their order."""
+    for t in range(out.shape[0]):
+        below = length[t] - lengthspring[t, 0]
+        above = length[t] - lengthspring[t, 1]
+        below = below if (below < 0.0 or below != below) else 0.0
+        above = above if (above > 0.0 or above != above) else 0.0
+        out[t] = stiffness[t] * (below + above)
+    for i in range(tendons.shape[0]):
+        out[tendons[i]] = out[tendons[i]] - force[actuators[i]] * gear[i]
+
+
+@njit(cache=True)
+def _gross_torque(moment, force, out) -> None:
+    """Per dof, the sum over actuators of |moment arm x force|, added actuator by actuator (NumPy's order
+    for a sum over the first axis)."""
+    nu, nv = moment.shape
+    for j in range(nv):
+        total = abs(moment[0, j] * force[0]) if nu else 0.0
+        for a in range(1, nu):
+            total = total + abs(moment[a, j] * force[a])
+        out[j] = total
 
 
 def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> dict[str, np.ndarray]:
@@ -68,12 +104,12 @@ def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> 
         data.ctrl[:] = traj.ctrl[k]
         mujoco.mj_forward(m, data)
         mujoco.mj_rnePostConstraint(m, data)
-        tension[k] = tendon_tensions.tensions(data)
+        tendon_tensions.tensions(data, out=tension[k])
         length[k] = data.ten_length
         velocity[k] = data.ten_velocity
         reaction[k] = data.cfrc_int[body_ids, 3:6]
         mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
                                 data.moment_colind)
-        np.abs(moment * data.actuator_force[:, None], out=moment).sum(axis=0, out=gross[k])
+        _gross_torque(moment, data.actuator_force, gross[k])
     return {"joint_reaction_N": reaction, "tendon_tension_N": tension, "tendon_length_m": length,
             "tendon_velocity_m_s": velocity, "gross_actuator_torque_Nm": gross}
