@@ -17,20 +17,25 @@ gives the largest difference in any QP variable (activation, reserve torque) fro
 with polishing (at 1e-10 OSQP itself is off by 1e-3 in one of the finger trial's QPs).
 
 Targets (printed beside the measured ratios, all from the same run): the loop within 1.5x its own
-MuJoCo stepping + QP time (its floor); the hand at <= 1.5x the finger's wall time per simulated second, the
+MuJoCo stepping + QP time (its floor; printed too: the linearisation's own MuJoCo calls, timed alone,
+and the loop against the floor with them, which no Python can remove while K is taken by finite
+differences); the hand at <= 1.5x the finger's wall time per simulated second, the
 hand with the exoskeleton module on its index finger at <= 2.5x, with a module on each long finger at <= 4x.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from fingerexo_cli.batch.plan import load_trial
 from fingerexo_cli.model.build import build_model
 from fingerexo_cli.sim.cmc import loop as loop_module
+from fingerexo_cli.sim.cmc.dynamics import Linearizer
 from fingerexo_cli.sim.cmc.loop import run_cmc
 from fingerexo_cli.sim.cmc.qp import SOLVED, TrackingQP, installed_solvers, make_qp
 from fingerexo_cli.sim.reference import reference_from_spec
@@ -57,6 +62,41 @@ def _run(prepared) -> dict:
     rms = np.rad2deg(np.sqrt(np.mean(err**2, axis=0)))
     return dict(wall=traj.wall_s, timing=traj.extras["timing_s"], rms=dict(zip(traj.tracked, rms)),
                 sim_s=spec.trajectory.duration_s, steps=len(traj.time_s))
+
+
+def _linearisation_mujoco_s(prepared) -> float:
+    """Seconds per control step of the linearisation's MuJoCo calls alone (the actuator evaluations at
+    x = 0, 1, the current x and a velocity probe; the moment and mass matrices; one position-stage
+    evaluation per column of K, on the model the loop uses for it), timed in a tight loop at the trial's
+    start: the part of the linearisation no Python can remove while K is taken by finite differences."""
+    built, spec, reference = prepared
+    m = built.model
+    data = mujoco.MjData(m)
+    loop_module.set_initial_state(built, data, reference)
+    mujoco.mj_step1(m, data)
+    problem = loop_module.make_problem(built, spec.cmc, reference, spec.excitation_bounds)
+    lin = Linearizer(m, horizon_s=spec.cmc.interval_s, stiffness_dofs=problem.dofs, frequent_dofs=problem.dofs)
+    reduced_columns, full_columns = lin._k_split
+    reduced = (lin._reduced, lin._reduced_data) if len(reduced_columns) else None
+    scratch = lin._scratch
+    for d in (scratch, *(reduced[1:] if reduced else ())):
+        d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = data.qpos, data.qvel, data.act, data.ctrl
+    mass, moment = np.zeros((m.nv, m.nv)), np.zeros((m.nu, m.nv))
+    best = float("inf")
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(200):
+            for _ in range(4):
+                mujoco.mj_fwdActuation(m, data)
+            mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
+                                    data.moment_colind)
+            mujoco.mj_fullM(m, data, mass)
+            for _ in range(len(reduced_columns) + (1 if len(reduced_columns) else 0)):
+                lin._position_forces(reduced[1], reduced[0])
+            for _ in full_columns:
+                lin._position_forces(scratch, m)
+        best = min(best, (time.perf_counter() - start) / 200)
+    return best
 
 
 def _recorded_qps(config: Path) -> tuple[list[tuple], dict]:
@@ -117,6 +157,7 @@ def main() -> None:
     best = {pair: min(rows, key=lambda r: r["wall"]) for pair, rows in runs.items()}
     recorded = {c: _recorded_qps(c) for c in configs}
     accuracy = {c: {s: _accuracy(*recorded[c], s) for s in solvers} for c in configs}
+    lin_mujoco = {pair: _linearisation_mujoco_s(prepared[pair]) for pair in pairs}
 
     print(f"CMC per model and QP solver, best of {args.repeats} (all runs interleaved)")
     labels = [f"{c.stem}/{s}" for c, s in pairs]
@@ -134,6 +175,9 @@ def main() -> None:
         row(f"  share in {part}", lambda r, p, k=k: r["timing"][k] / r["wall"], ".1%")
     row("  QP time per control step (ms)", lambda r, p: 1e3 * r["timing"][1] / r["steps"], ".3f")
     row("loop / its MuJoCo + QP floor (target <= 1.5)", lambda r, p: r["wall"] / (r["timing"][0] + r["timing"][1]), ".2f")
+    row("  linearisation's MuJoCo calls alone (ms/step)", lambda r, p: 1e3 * lin_mujoco[p], ".3f")
+    row("loop / (MuJoCo + QP + those calls)", lambda r, p: r["wall"] / (r["timing"][0] + r["timing"][1]
+                                                                         + lin_mujoco[p] * r["steps"]), ".2f")
     row("worst joint RMS tracking error (deg)", lambda r, p: max(r["rms"].values()), ".3f")
     print(f"targets, x {configs[0].stem} (the finger with its exoskeleton): " + "; ".join(
         f"{c.stem} <= {TARGET_X_FINGER[c.stem]:g}" for c in configs if c.stem in TARGET_X_FINGER))

@@ -51,6 +51,7 @@ Activation dynamics over a control interval: :mod:`.activation`.
 from __future__ import annotations
 
 import copy
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -114,10 +115,24 @@ class Linearizer:
         ranges = model.actuator_ctrlrange
         self._unclamp = bool(np.any(limited & ((ranges[:, 0] > 0.0) | (ranges[:, 1] < 1.0))))
         self._opt = model.opt
+        self._views: tuple | None = None
+        self._scratch_views = _Views(*(getattr(self._scratch, name) for name in _Views._fields))
+        self._reduced_views = (_Views(*(getattr(self._reduced_data, name) for name in _Views._fields))
+                               if self._reduced is not None else None)
+
+    def _views_of(self, data: mujoco.MjData) -> "_Views":
+        """``data``'s arrays the linearisation reads and writes (fixed-size fields: MuJoCo allocates them
+        once per MjData, so the views stay valid), made once per MjData."""
+        if self._views is None or self._views[0] is not data:
+            self._views = (data, _Views(*(getattr(data, name) for name in _Views._fields)))
+        return self._views[1]
 
     def linearize(self, data: mujoco.MjData, columns: np.ndarray | None = None) -> None:
         """The map at ``data``'s state; ``columns``: the dofs whose K columns are taken this time (default
         ``stiffness_dofs``; the others are 0)."""
+        if self.horizon_s > 0.0 and not self._unclamp:
+            self._linearize_interval(data, columns)
+            return
         m = self.model
         self._act_saved[:] = data.act
         self._ctrl_saved[:] = data.ctrl
@@ -181,6 +196,37 @@ class Linearizer:
                 y = np.zeros((len(self._eq_jac), m.nv))
                 mujoco.mj_solveM(m, data, y, self._eq_jac)
                 self._project(data, y.T)
+
+    def _linearize_interval(self, data: mujoco.MjData, columns: np.ndarray | None) -> None:
+        """:meth:`linearize` over an interval where no ctrlrange excludes x = 0 or 1 (every shipped model):
+        the same operations, fewer calls."""
+        m, v = self.model, self._views_of(data)
+        _save_and_fill(v.act, v.ctrl, self._act_saved, self._ctrl_saved, 0.0)
+        mujoco.mj_fwdActuation(m, data)
+        _keep_and_fill(v.actuator_force, self.force_at_zero, v.act, v.ctrl, 1.0)
+        mujoco.mj_fwdActuation(m, data)
+        _per_unit_and_restore(v.actuator_force, self.force_at_zero, self.force_per_unit, v.act, v.ctrl,
+                              self._act_saved, self._ctrl_saved)
+        mujoco.mj_fwdActuation(m, data)
+        _velocity_probe(v.actuator_force, v.qfrc_passive, v.qfrc_bias, v.qfrc_actuator, v.actuator_velocity,
+                        self._force_unit_dv, self._f_base, self._vel_saved, VELOCITY_STEP)
+        mujoco.mj_fwdActuation(m, data)
+        _velocity_slope(v.actuator_force, self._force_unit_dv, v.actuator_velocity, self._vel_saved, VELOCITY_STEP,
+                        self.dforce_dvel)
+        mujoco.mju_sparse2dense(self.moment, v.actuator_moment, v.moment_rownnz, v.moment_rowadr, v.moment_colind)
+        _constant_force(v.qfrc_passive, v.qfrc_bias, v.qfrc_applied, v.qfrc_constraint,
+                        self.force_at_zero @ self.moment, self._frc[0])
+        mujoco.mj_fullM(m, data, self.mass)
+        self._stiffness(data, columns)
+        n_eq = self._equality_rows(data)
+        try:
+            solved = _interval_solve(self.mass, self.moment, self.dforce_dvel, m.dof_damping, self.stiffness,
+                                     self.force_per_unit, self._frc[0], v.qvel, self.horizon_s, self._eq_jac[:n_eq],
+                                     self.damping, self.qacc_per_unit, self.qacc0)
+        except np.linalg.LinAlgError:
+            raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K") from None
+        if n_eq:
+            self._project(data, solved[:, m.nu + 1:])
 
     def _equality_rows(self, data: mujoco.MjData) -> int:
         """The active equality constraints' Jacobian rows into ``_eq_jac`` (MuJoCo puts them first in
@@ -260,30 +306,99 @@ class Linearizer:
             on_reduced = self._on_reduced[columns]
             on_reduced_columns, full_columns = columns[on_reduced], columns[~on_reduced]
         if len(on_reduced_columns):
-            r, s = self._reduced, self._reduced_data
-            s.qpos[:] = data.qpos
-            s.qvel[:] = data.qvel
-            s.act[:] = data.act
-            s.ctrl[:] = data.ctrl
+            r, s, v = self._reduced, self._reduced_data, self._reduced_views
+            _copy_state(data.qpos, data.qvel, data.act, data.ctrl, v.qpos, v.qvel, v.act, v.ctrl)
             self._columns(data, s, self._smooth_force(s, self._reduced_base, r), on_reduced_columns, r)
         if len(full_columns):
-            s = self._scratch
-            s.qpos[:] = data.qpos
-            s.qvel[:] = data.qvel
-            s.act[:] = data.act
-            s.ctrl[:] = data.ctrl
+            s, v = self._scratch, self._scratch_views
+            _copy_state(data.qpos, data.qvel, data.act, data.ctrl, v.qpos, v.qvel, v.act, v.ctrl)
             # base: data's own forces, after mj_step1 (set in linearize)
             self._columns(data, s, self._f_base, full_columns, self.model)
 
     def _columns(self, data: mujoco.MjData, s: mujoco.MjData, base: np.ndarray, columns: np.ndarray,
                  m: mujoco.MjModel) -> None:
-        qpos, q = s.qpos, data.qpos
+        v = self._scratch_views if s is self._scratch else self._reduced_views
+        qpos, q, stiffness = v.qpos, data.qpos, self.stiffness
+        light = self._position_stage_light
         for dof in columns:
             adr = self._dof_qposadr[dof]
             qpos[adr] += POSITION_STEP
-            self._position_forces(s, m)
-            _difference_column(s.qfrc_passive, s.qfrc_bias, s.qfrc_actuator, base, POSITION_STEP, self.stiffness, dof)
+            if light:
+                mujoco.mj_kinematics(m, s)
+                mujoco.mj_comPos(m, s)
+                mujoco.mj_tendon(m, s)
+                mujoco.mj_transmission(m, s)
+            else:
+                mujoco.mj_fwdPosition(m, s)
+            mujoco.mj_fwdVelocity(m, s)
+            mujoco.mj_fwdActuation(m, s)
+            _difference_column(v.qfrc_passive, v.qfrc_bias, v.qfrc_actuator, base, POSITION_STEP, stiffness, dof)
             qpos[adr] = q[adr]
+
+
+class _Views(NamedTuple):
+    """An MjData's arrays the linearisation uses."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    ctrl: np.ndarray
+    actuator_force: np.ndarray
+    actuator_velocity: np.ndarray
+    qfrc_passive: np.ndarray
+    qfrc_bias: np.ndarray
+    qfrc_applied: np.ndarray
+    qfrc_constraint: np.ndarray
+    qfrc_actuator: np.ndarray
+    actuator_moment: np.ndarray
+    moment_rownnz: np.ndarray
+    moment_rowadr: np.ndarray
+    moment_colind: np.ndarray
+
+
+@njit(cache=True)
+def _save_and_fill(act, ctrl, act_saved, ctrl_saved, value) -> None:
+    """Keep the activations and controls, then set every one to ``value``."""
+    for i in range(act.shape[0]):
+        act_saved[i] = act[i]
+        act[i] = value
+    for i in range(ctrl.shape[0]):
+        ctrl_saved[i] = ctrl[i]
+        ctrl[i] = value
+
+
+@njit(cache=True)
+def _keep_and_fill(force, kept, act, ctrl, value) -> None:
+    """Keep the actuator forces; set every activation and control to ``value``."""
+    for i in range(force.shape[0]):
+        kept[i] = force[i]
+    for i in range(act.shape[0]):
+        act[i] = value
+    for i in range(ctrl.shape[0]):
+        ctrl[i] = value
+
+
+@njit(cache=True)
+def _per_unit_and_restore(force, at_zero, per_unit, act, ctrl, act_saved, ctrl_saved) -> None:
+    """The force per unit x (force at 1 less force at 0); the activations and controls put back."""
+    for i in range(force.shape[0]):
+        per_unit[i] = force[i] - at_zero[i]
+    for i in range(act.shape[0]):
+        act[i] = act_saved[i]
+    for i in range(ctrl.shape[0]):
+        ctrl[i] = ctrl_saved[i]
+
+
+@njit(cache=True)
+def _copy_state(qpos, qvel, act, ctrl, qpos_to, qvel_to, act_to, ctrl_to) -> None:
+    for i in range(qpos.shape[0]):
+        qpos_to[i] = qpos[i]
+    for i in range(qvel.shape[0]):
+        qvel_to[i] = qvel[i]
+    for i in range(act.shape[0]):
+        act_to[i] = act[i]
+    for i in range(ctrl.shape[0]):
+        ctrl_to[i] = ctrl[i]
 
 
 @njit(cache=True)
