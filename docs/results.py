@@ -71,6 +71,12 @@ JOBS: dict[str, Job] = {
     "bench_sweep": Job(
         "sweep throughput at 1 and 2 workers",
         [f"{PY} benchmarks/bench_sweep.py --cases 16"]),
+    "bench_sweep_full": Job(
+        "the whole 2592-case stiffness grid on 2 workers (a few minutes)",
+        [f"{PY} benchmarks/bench_sweep.py --full"]),
+    "bench_contention": Job(
+        "what two busy cores cost each process: the CMC and a plain MuJoCo loop, alone and side by side",
+        [f"{PY} benchmarks/bench_sweep.py --contention --rounds 8 --repeats 5"]),
     "scorecard_ensemble": Job(
         "every finding of the paper over the 8 members of the plausible calibration ensemble",
         [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_ensemble"], render="markdown",
