@@ -9,8 +9,10 @@
 * ``.journal.jsonl``: one line per finished case, flushed as it is written, so a crash loses nothing;
   ``--resume`` skips the cases found there (or in ``metrics.parquet``) except those whose worker died.
 * ``series.h5``: one group per case id (``series: decimated`` keeps every 10th sample, ``none`` writes
-  no file). Workers return the arrays; this process spools each case to ``.series/<id>.npz`` and gathers
-  them into ``series.h5`` at the end or on interrupt (with the groups of an earlier run on resume).
+  no file). Workers return the arrays; this process spools each case to ``.series/<id>.npz`` (what a
+  resume reads) and, in a fresh run, writes its group into ``.series.partial.h5`` as it comes, renamed
+  to ``series.h5`` at the end or on interrupt; where that file cannot be used (a resume onto an earlier
+  series.h5, a write that failed) the spooled cases are gathered into ``series.h5`` instead.
 * ``manifest.json``: the resolved study, the base trial, versions, git revision, the cases.
 
 Input errors are found by :func:`fingerexo_cli.batch.plan.load_study` before the folder is touched.
@@ -18,8 +20,10 @@ Input errors are found by :func:`fingerexo_cli.batch.plan.load_study` before the
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -38,7 +42,7 @@ from fingerexo_cli.batch.stop import StopOnSigint
 from fingerexo_cli.batch.worker import CaseOutcome, CaseTask
 from fingerexo_cli.errors import OutputError, SpecError
 from fingerexo_cli.io.store import (Journal, claimed_folder, read_case_series, read_journal, read_series,
-                                    write_case_series, write_manifest, write_series, write_table)
+                                    write_case_series, write_group, write_manifest, write_series, write_table)
 from fingerexo_cli.names import SeriesMode, TrialStatus
 
 SERIES_MODES = tuple(SeriesMode)
@@ -47,6 +51,7 @@ SERIES_FILE = "series.h5"
 MANIFEST_FILE = "manifest.json"
 JOURNAL_FILE = ".journal.jsonl"
 SPOOL_DIR = ".series"
+PARTIAL_SERIES_FILE = ".series.partial.h5"    # series.h5 while a fresh run writes it (renamed at the end)
 FLUSH_EVERY_S = 5.0
 DONE_STATUSES = tuple(TrialStatus)
 COUNTED_ALWAYS = ("ok", "infeasible", "error")     # printed even at 0; reserve_limited where it occurs
@@ -101,6 +106,8 @@ class StudyResults:
         self.rows: dict[str, dict] = {}
         self._counts = {status: 0 for status in COUNTED_ALWAYS}
         self.journal: Journal | None = None
+        self.partial: h5py.File | None = None           # series.h5 as it grows (a fresh run; see add)
+        self._in_partial: set[str] = set()
         self.notes: list[str] = []                      # what reading the earlier run had to repair
         if resume and self.out.is_dir():
             self._load_previous()
@@ -114,13 +121,35 @@ class StudyResults:
         if not self.resume:
             self._clear()
         self.journal = Journal(self.out / JOURNAL_FILE, fresh=not self.resume)
+        if self.series_mode != "none" and not (self.out / SERIES_FILE).is_file():
+            with contextlib.suppress(OSError):
+                self.partial = h5py.File(self.out / PARTIAL_SERIES_FILE, "w")
+
+    def _write_partial(self, case: Case, outcome: CaseOutcome) -> None:
+        """The case's group into the growing series file, while the workers run (instead of all groups
+        after the last case: the 2592-case grid spent 45 s there). The spooled .npz stays the record a
+        resume reads; a failure here only drops the growing file (the groups are gathered from the spool)."""
+        if self.partial is None:
+            return
+        try:
+            write_group(self.partial, case.case_id, outcome.series, outcome.attrs, case.params)
+            self._in_partial.add(case.case_id)
+        except Exception:             # a full disk, a name h5py refuses: fall back to gathering at the end
+            self._drop_partial()
+
+    def _drop_partial(self) -> None:
+        if self.partial is not None:
+            with contextlib.suppress(Exception):
+                self.partial.close()
+            self.partial = None
+        (self.out / PARTIAL_SERIES_FILE).unlink(missing_ok=True)
 
     @property
     def spool(self) -> Path:
         return self.out / SPOOL_DIR
 
     def _clear(self) -> None:
-        for name in (METRICS_FILE, SERIES_FILE, JOURNAL_FILE):
+        for name in (METRICS_FILE, SERIES_FILE, JOURNAL_FILE, PARTIAL_SERIES_FILE):
             (self.out / name).unlink(missing_ok=True)
         shutil.rmtree(self.spool, ignore_errors=True)
 
@@ -168,6 +197,7 @@ class StudyResults:
         with_series = bool(outcome.series) and self.series_mode != "none"
         if with_series:
             write_case_series(self.spool, case.case_id, outcome.series, outcome.attrs)
+            self._write_partial(case, outcome)
         self.journal.append({"row": row, "series": with_series})
         self.rows[case.case_id] = row
         self._counts[row["status"]] = self._counts.get(row["status"], 0) + 1
@@ -185,7 +215,26 @@ class StudyResults:
         self.last_flush = time.monotonic()
 
     def write_series_file(self) -> Path | None:
-        """Gather the spooled cases and those of an earlier series.h5 into series.h5, in case order."""
+        """Gather the spooled cases and those of an earlier series.h5 into series.h5, in case order (the
+        growing file of a fresh run, where it holds every spooled case, is that file already)."""
+        old = self.out / SERIES_FILE
+        if self.partial is not None:
+            spooled = {p.stem for p in self.spool.glob("*.npz")} if self.spool.is_dir() else set()
+            complete = spooled <= self._in_partial and not old.is_file()
+            try:
+                self.partial.close()
+            except Exception:
+                complete = False
+            self.partial = None
+            if complete and self._in_partial:
+                try:
+                    os.replace(self.out / PARTIAL_SERIES_FILE, old)
+                except OSError:
+                    pass                     # gathered from the spool below, which reports a disk's error
+                else:
+                    shutil.rmtree(self.spool, ignore_errors=True)
+                    return old
+            self._drop_partial()
         groups = {}
         old = self.out / SERIES_FILE
         if old.is_file():

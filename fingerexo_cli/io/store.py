@@ -308,19 +308,27 @@ def write_series(path: Path, groups: dict[str, tuple[dict[str, np.ndarray], dict
     attributes."""
     with written(path) as tmp, h5py.File(tmp, "w") as f:
         for group_name, (arrays, attrs) in groups.items():
-            group = f.create_group(group_name) if group_name else f
-            for key, value in (group_attrs or {}).get(group_name, {}).items():
-                group.attrs[key] = value if isinstance(value, (int, float, str, bool)) else json.dumps(value)
-            for key, value in arrays.items():
-                array = np.asarray(value)
-                # chunked gzip only pays for large arrays: a decimated study case is 40 rows per dataset,
-                # where the chunk index costs more than the data (the 2592-case grid: 123 MB with gzip, ~57 MB plain)
-                options = dict(compression="gzip", compression_opts=4) if array.size >= 4096 else {}
-                ds = group.create_dataset(key, data=array, **options)
-                ds.attrs["units"] = unit_of(key)
-                if key in attrs:
-                    ds.attrs["columns"] = json.dumps(list(attrs[key]))
-            _label_dimensions(group, attrs)
+            write_group(f, group_name, arrays, attrs, (group_attrs or {}).get(group_name, {}))
+
+
+def write_group(f: h5py.File, group_name: str, arrays: dict[str, np.ndarray], attrs: dict[str, list[str]],
+                group_attrs: dict | None = None) -> None:
+    """One trial's or case's group of :func:`write_series` into the open file ``f`` (its root for ``""``)."""
+    group = f.create_group(group_name) if group_name else f
+    for key, value in (group_attrs or {}).items():
+        group.attrs[key] = value if isinstance(value, (int, float, str, bool)) else json.dumps(value)
+    datasets = {}
+    for key, value in arrays.items():
+        array = np.asarray(value)
+        # chunked gzip only pays for large arrays: a decimated study case is 40 rows per dataset,
+        # where the chunk index costs more than the data (the 2592-case grid: 123 MB with gzip, ~57 MB plain)
+        options = dict(compression="gzip", compression_opts=4) if array.size >= 4096 else {}
+        ds = group.create_dataset(key, data=array, **options)
+        ds.attrs["units"] = unit_of(key)
+        if key in attrs:
+            ds.attrs["columns"] = json.dumps(list(attrs[key]))
+        datasets[key] = ds
+    _label_dimensions(group, attrs, datasets)
 
 
 # second-axis dimension of each dataset: the names its columns hold (shared where datasets share them)
@@ -334,11 +342,13 @@ LABEL_DIMENSIONS = {"q_rad": "joint", "q_ref_rad": "joint", "final_q_rad": "join
 AXES = ("x", "y", "z")
 
 
-def _label_dimensions(group, attrs: dict[str, list[str]]) -> None:
+def _label_dimensions(group, attrs: dict[str, list[str]], datasets: dict | None = None) -> None:
     """HDF5 dimension scales, so that every axis of every dataset is labelled (xarray reads a group in one
     line): ``time_s`` on the first axis (``final_time_s`` for the one-row end state), the column names on
     the second (a string dataset per :data:`LABEL_DIMENSIONS` entry), x/y/z on a reaction's third."""
-    time, final_time = group.get("time_s"), group.get("final_time_s")
+    if datasets is None:
+        datasets = {name: ds for name, ds in group.items() if isinstance(ds, h5py.Dataset)}
+    time, final_time = datasets.get("time_s"), datasets.get("final_time_s")
     for scale, name in ((time, "time_s"), (final_time, "final_time_s")):
         if isinstance(scale, h5py.Dataset) and scale.ndim == 1:
             scale.make_scale(name)
@@ -352,19 +362,21 @@ def _label_dimensions(group, attrs: dict[str, list[str]]) -> None:
             labels[dim] = (ds, list(names))
         return labels[dim]
 
-    for name, ds in list(group.items()):
-        if not isinstance(ds, h5py.Dataset) or name in ("time_s", "final_time_s") or ds.ndim == 0:
+    for name in sorted(datasets):            # HDF5's own (name) order, in which the labels were first given
+        ds = datasets[name]
+        shape = ds.shape
+        if name in ("time_s", "final_time_s") or len(shape) == 0:
             continue
         first = final_time if name.startswith("final_") else time
-        if isinstance(first, h5py.Dataset) and first.ndim == 1 and ds.shape[0] == first.shape[0]:
+        if isinstance(first, h5py.Dataset) and first.ndim == 1 and shape[0] == first.shape[0]:
             ds.dims[0].attach_scale(first)
         names = list(attrs.get(name, []))
-        if ds.ndim >= 2 and len(names) == ds.shape[1]:
+        if len(shape) >= 2 and len(names) == shape[1]:
             dim = LABEL_DIMENSIONS.get(name, f"{name}_column")
             if dim in labels and labels[dim][1] != names:
                 dim = f"{name}_column"
             ds.dims[1].attach_scale(label(dim, names)[0])
-        if ds.ndim == 3 and ds.shape[2] == len(AXES):
+        if len(shape) == 3 and shape[2] == len(AXES):
             ds.dims[2].attach_scale(label("axis", list(AXES))[0])
 
 
