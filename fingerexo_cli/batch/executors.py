@@ -420,19 +420,25 @@ def run_tasks(runner: Runner, tasks: list[CaseTask], on_outcome: Callable[[CaseO
                 retry.append(task)
         return retry
 
+    def refill() -> None:
+        while queue and len(inflight) < runner.capacity:
+            task = queue.popleft()
+            try:
+                inflight[runner.submit(task)] = (task, time.monotonic())
+            except BrokenProcessPool:
+                queue.appendleft(task)
+                runner.restart()
+                requeue(drain_all(), count=True)
+
+    def broke_pool(future: Future) -> bool:
+        return not future.cancelled() and future.exception() is not None and runner.is_broken(future.exception())
+
     finished = False
     try:
         while queue or inflight:
             if stop_requested():
                 return False
-            while queue and len(inflight) < runner.capacity:
-                task = queue.popleft()
-                try:
-                    inflight[runner.submit(task)] = (task, time.monotonic())
-                except BrokenProcessPool:
-                    queue.appendleft(task)
-                    runner.restart()
-                    requeue(drain_all(), count=True)
+            refill()
             if not inflight:
                 continue
             done, _ = wait(list(inflight), timeout=POLL_S, return_when=FIRST_COMPLETED)
@@ -443,8 +449,10 @@ def run_tasks(runner: Runner, tasks: list[CaseTask], on_outcome: Callable[[CaseO
                         on_outcome(future.result())
                 return False
             retry: list[CaseTask] = []
-            for future in done:
-                task, _ = inflight.pop(future)
+            finished_now = [(future, inflight.pop(future)[0]) for future in done]
+            if not any(broke_pool(future) for future, _ in finished_now):
+                refill()                   # the freed workers start their next case while this thread writes
+            for future, task in finished_now:
                 settle(future, task, retry)
             if retry:                      # the pool broke: its other cases are failed by now as well
                 runner.restart()

@@ -197,9 +197,10 @@ class StudyResults:
         with_series = bool(outcome.series) and self.series_mode != "none"
         if with_series:
             write_case_series(self.spool, case.case_id, outcome.series, outcome.attrs)
-            self._write_partial(case, outcome)
         self.journal.append({"row": row, "series": with_series})
         self.rows[case.case_id] = row
+        if with_series:                       # only a journalled case enters the growing file
+            self._write_partial(case, outcome)
         self._counts[row["status"]] = self._counts.get(row["status"], 0) + 1
         if time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
             self.flush()
@@ -220,7 +221,7 @@ class StudyResults:
         old = self.out / SERIES_FILE
         if self.partial is not None:
             spooled = {p.stem for p in self.spool.glob("*.npz")} if self.spool.is_dir() else set()
-            complete = spooled <= self._in_partial and not old.is_file()
+            complete = spooled <= self._in_partial <= set(self.rows) and not old.is_file()
             try:
                 self.partial.close()
             except Exception:

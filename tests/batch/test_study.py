@@ -240,6 +240,40 @@ def test_crashed_parent_then_resume_loses_nothing(eight, tmp_path):
                 assert (f[case_id][key][()] == g[case_id][key][()]).all(), (case_id, key)
 
 
+def _same_series(path, reference) -> None:
+    with h5py.File(path) as f, h5py.File(reference) as g:
+        assert sorted(f) == sorted(g)
+        for case_id in g:
+            assert sorted(f[case_id]) == sorted(g[case_id]) and dict(f[case_id].attrs) == dict(g[case_id].attrs)
+            for key in g[case_id]:
+                assert (f[case_id][key][()] == g[case_id][key][()]).all(), (case_id, key)
+
+
+def test_the_series_file_grows_during_the_sweep_and_a_failed_group_falls_back_to_the_spool(eight, tmp_path,
+                                                                                         monkeypatch):
+    """A fresh sweep writes each case's group as it comes and renames the file at the end (no partial
+    file or spool left); where writing a group fails mid-sweep, the spooled cases are gathered instead:
+    the same series.h5 either way."""
+    from fingerexo_cli.batch import study as study_module
+
+    study, summary, _ = eight
+    assert not (summary.out_dir / ".series.partial.h5").exists() and not (summary.out_dir / ".series").exists()
+    real, calls = study_module.write_group, {"n": 0}
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError("a group that cannot be written")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(study_module, "write_group", failing)
+    out = tmp_path / "out"
+    run_study(study, out, executor="serial", progress=False)
+    assert calls["n"] == 3                       # the growing file was given up at the failure
+    assert not (out / ".series.partial.h5").exists() and not (out / ".series").exists()
+    _same_series(out / "series.h5", reference_series(eight))
+
+
 def reference_series(eight):
     return eight[1].out_dir / "series.h5"
 
