@@ -68,8 +68,8 @@ class BuiltModel:
     def torque_actuated(self) -> np.ndarray:
         """Per actuator: True where it acts on a joint (its output is a torque, N m), False where it pulls
         a tendon or acts at a site (a force, N)."""
-        joint_kinds = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
-        return np.isin(self.model.actuator_trntype, joint_kinds)
+        trntype = self.model.actuator_trntype
+        return (trntype == int(mujoco.mjtTrn.mjTRN_JOINT)) | (trntype == int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
 
     def output(self, actuator_force: np.ndarray, ids: np.ndarray) -> np.ndarray:
         """What actuators ``ids`` deliver, from MuJoCo's scalar ``actuator_force`` (rows: samples): a
@@ -187,8 +187,29 @@ def _mounted(path: str, stamp: tuple) -> mujoco.MjSpec:
 def _mounted_copy(path: Path) -> mujoco.MjSpec:
     """A mount file's spec, built once per process while its files are unchanged (the host's compile and
     the module's placement take ~0.6 s, a hand trial's CMC less), copied for the trial's edits."""
-    stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in model_files(path))
-    return _mounted(str(Path(path).resolve()), stamp).copy()
+    return _mounted(str(Path(path).resolve()), file_stamps(path)).copy()
+
+
+_FILES: dict[str, tuple[list[Path], tuple]] = {}
+
+
+def file_stamps(path: Path) -> tuple:
+    """(file, mtime, size) of every file of the model at ``path`` (:func:`model_files`). The list is read
+    once per process and again only where one of its files changed (a new include changes the file that
+    names it), so a sweep's cases do not parse the model's XML each."""
+    key = str(Path(path).resolve())
+    cached = _FILES.get(key)
+    if cached is not None:
+        try:
+            stamp = tuple((str(f), st.st_mtime_ns, st.st_size) for f in cached[0] for st in (f.stat(),))
+        except OSError:
+            stamp = None
+        if stamp == cached[1]:
+            return stamp
+    files = model_files(path)
+    stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+    _FILES[key] = (files, stamp)
+    return stamp
 
 
 _COMPILED: "OrderedDict[tuple, mujoco.MjModel]" = OrderedDict()
@@ -206,7 +227,7 @@ def _structure_key(path: Path, trial: TrialSpec, misalignment, reserve_joint, re
     """What decides a compiled model's structure: the model's files (and a design's regeneration), the
     hinge offset, the reserves and residuals this package adds, the time step. Spring stiffness, muscle
     and joint scales are not in it: they are set on a copy of the compiled model."""
-    stamp = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in model_files(path))
+    stamp = file_stamps(path)
     cmc = trial.cmc
     return (stamp, tuple(sorted(trial.design.items())), misalignment, tuple(reserve_joint), cmc.reserve_torque_Nm,
             cmc.reserve_limit, tuple(residual_joint), cmc.residual_force_N, cmc.residual_moment_Nm,

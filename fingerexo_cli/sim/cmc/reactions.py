@@ -72,6 +72,31 @@ def _spring_and_single_pulls(stiffness, lengthspring, length, tendons, actuators
 
 
 @njit(cache=True)
+def _set_state(qpos_k, qvel_k, act_k, ctrl_k, qpos, qvel, act, ctrl) -> None:
+    qpos[:] = qpos_k
+    qvel[:] = qvel_k
+    act[:] = act_k
+    ctrl[:] = ctrl_k
+
+
+@njit(cache=True)
+def _sample(ten_length, ten_velocity, cfrc_int, body_ids, force, stiffness, lengthspring, single_tendon,
+            single_actuator, single_gear, spatial, tension, length, velocity, reaction) -> None:
+    """One sample's tendon tensions (:meth:`TendonTensions.tensions`, every tendon pulled by at most one
+    actuator), lengths, velocities and the joints' reaction forces (``cfrc_int``'s force part)."""
+    _spring_and_single_pulls(stiffness, lengthspring, ten_length, single_tendon, single_actuator, single_gear,
+                             force, tension)
+    for i in range(tension.shape[0]):
+        if not spatial[i]:
+            tension[i] = 0.0
+        length[i] = ten_length[i]
+        velocity[i] = ten_velocity[i]
+    for j in range(body_ids.shape[0]):
+        for c in range(3):
+            reaction[j, c] = cfrc_int[body_ids[j], 3 + c]
+
+
+@njit(cache=True)
 def _gross_torque(moment, force, out) -> None:
     """Per dof, the sum over actuators of |moment arm x force|, added actuator by actuator (NumPy's order
     for a sum over the first axis)."""
@@ -97,19 +122,26 @@ def replay_reactions(built: BuiltModel, traj: Trajectory, joints: list[str]) -> 
     velocity = np.zeros((n, m.ntendon))
     gross = np.zeros((n, m.nv))
     moment = np.zeros((m.nu, m.nv))
+    body_index = np.array(body_ids, dtype=np.int64)
+    qpos, qvel, act, ctrl = data.qpos, data.qvel, data.act, data.ctrl      # views, fixed for the MjData
+    ten_length, ten_velocity, cfrc_int, force = data.ten_length, data.ten_velocity, data.cfrc_int, data.actuator_force
+    rownnz, rowadr, colind, sparse_moment = data.moment_rownnz, data.moment_rowadr, data.moment_colind, data.actuator_moment
+    t = tendon_tensions
+    one_pass = not t._several
     for k in range(n):
-        data.qpos[:] = traj.qpos[k]
-        data.qvel[:] = traj.qvel[k]
-        data.act[:] = traj.act[k]
-        data.ctrl[:] = traj.ctrl[k]
+        _set_state(traj.qpos[k], traj.qvel[k], traj.act[k], traj.ctrl[k], qpos, qvel, act, ctrl)
         mujoco.mj_forward(m, data)
         mujoco.mj_rnePostConstraint(m, data)
-        tendon_tensions.tensions(data, out=tension[k])
-        length[k] = data.ten_length
-        velocity[k] = data.ten_velocity
-        reaction[k] = data.cfrc_int[body_ids, 3:6]
-        mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr,
-                                data.moment_colind)
-        _gross_torque(moment, data.actuator_force, gross[k])
+        if one_pass:
+            _sample(ten_length, ten_velocity, cfrc_int, body_index, force, m.tendon_stiffness, m.tendon_lengthspring,
+                    t._single_tendon, t._single_actuator, t._single_gear, t.spatial, tension[k], length[k], velocity[k],
+                    reaction[k])
+        else:
+            t.tensions(data, out=tension[k])
+            length[k] = ten_length
+            velocity[k] = ten_velocity
+            reaction[k] = cfrc_int[body_ids, 3:6]
+        mujoco.mju_sparse2dense(moment, sparse_moment, rownnz, rowadr, colind)
+        _gross_torque(moment, force, gross[k])
     return {"joint_reaction_N": reaction, "tendon_tension_N": tension, "tendon_length_m": length,
             "tendon_velocity_m_s": velocity, "gross_actuator_torque_Nm": gross}
