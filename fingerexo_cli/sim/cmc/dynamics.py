@@ -168,24 +168,11 @@ class Linearizer:
             _velocity_slope(data.actuator_force, self._force_unit_dv, data.actuator_velocity, self._vel_saved,
                             VELOCITY_STEP, self.dforce_dvel)
 
-        mujoco.mju_sparse2dense(self.moment, data.actuator_moment, data.moment_rownnz,
-                                data.moment_rowadr, data.moment_colind)
         if self.horizon_s > 0.0:
-            h = self.horizon_s
-            _constant_force(data.qfrc_passive, data.qfrc_bias, data.qfrc_applied, data.qfrc_constraint,
-                            self.force_at_zero @ self.moment, self._frc[0])
-            mujoco.mj_fullM(m, data, self.mass)
-            self._stiffness(data, columns)
-            n_eq = self._equality_rows(data)
-            try:
-                solved = _interval_solve(self.mass, self.moment, self.dforce_dvel, m.dof_damping, self.stiffness,
-                                         self.force_per_unit, self._frc[0], data.qvel, h, self._eq_jac[:n_eq],
-                                         self.damping, self.qacc_per_unit, self.qacc0)
-            except np.linalg.LinAlgError:
-                raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K") from None
-            if n_eq:
-                self._project(data, solved[:, m.nu + 1:])
+            self._interval_map(data, self._views_of(data), columns)
         else:
+            mujoco.mju_sparse2dense(self.moment, data.actuator_moment, data.moment_rownnz,
+                                    data.moment_rowadr, data.moment_colind)
             np.multiply(self.moment, self.force_per_unit[:, None], out=self._rhs)
             self._frc[0] = (data.qfrc_passive - data.qfrc_bias + data.qfrc_applied + data.qfrc_constraint
                             + self.force_at_zero @ self.moment)
@@ -213,6 +200,11 @@ class Linearizer:
         mujoco.mj_fwdActuation(m, data)
         _velocity_slope(v.actuator_force, self._force_unit_dv, v.actuator_velocity, self._vel_saved, VELOCITY_STEP,
                         self.dforce_dvel)
+        self._interval_map(data, v, columns)
+
+    def _interval_map(self, data: mujoco.MjData, v: "_Views", columns: np.ndarray | None) -> None:
+        """The map over the interval (module docstring), from the actuator probes already taken."""
+        m = self.model
         mujoco.mju_sparse2dense(self.moment, v.actuator_moment, v.moment_rownnz, v.moment_rowadr, v.moment_colind)
         _constant_force(v.qfrc_passive, v.qfrc_bias, v.qfrc_applied, v.qfrc_constraint,
                         self.force_at_zero @ self.moment, self._frc[0])
@@ -319,19 +311,10 @@ class Linearizer:
                  m: mujoco.MjModel) -> None:
         v = self._scratch_views if s is self._scratch else self._reduced_views
         qpos, q, stiffness = v.qpos, data.qpos, self.stiffness
-        light = self._position_stage_light
         for dof in columns:
             adr = self._dof_qposadr[dof]
             qpos[adr] += POSITION_STEP
-            if light:
-                mujoco.mj_kinematics(m, s)
-                mujoco.mj_comPos(m, s)
-                mujoco.mj_tendon(m, s)
-                mujoco.mj_transmission(m, s)
-            else:
-                mujoco.mj_fwdPosition(m, s)
-            mujoco.mj_fwdVelocity(m, s)
-            mujoco.mj_fwdActuation(m, s)
+            self._position_forces(s, m)
             _difference_column(v.qfrc_passive, v.qfrc_bias, v.qfrc_actuator, base, POSITION_STEP, stiffness, dof)
             qpos[adr] = q[adr]
 
