@@ -28,7 +28,9 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 * (f) clean data under noise of four colours, 0.4 deg each: white, low-passed at 5 Hz, AR(1) with
   rho = 0.95 (slow: its corner near 0.8 Hz), and that AR(1) plus 0.2 deg of drift; ``--clean-seeds``
   seeds each (right: the verdict ``none``; a ``partial`` with nothing named is a gap the noise model took
-  for more than noise). With ``--model`` it runs on that model (the default patient).
+  for more than noise). With ``--model`` it runs on that model (the default patient). ``--repeated``: the
+  two fitting trials repeat one input, each with its own noise (``synth --noise-seed``), so the noise's
+  size is read from their difference (``noise.source: repeats``), whatever its colour.
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
                                         [--first-pair K] [--clean-seeds N] [--cases LABEL ...] [--model MJCF]
@@ -78,7 +80,7 @@ def _right(r: dict, expect: str = "named") -> bool:
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
                     effects: list[str] | None = None, first_pair: int = 0,
                     clean_seeds: int = 10, cases: list[str] | None = None,
-                    checkpoint=lambda out: None, clean_model=None) -> dict[str, list[dict]]:
+                    checkpoint=lambda out: None, clean_model=None, repeated: bool = False) -> dict[str, list[dict]]:
     """Blocks (a)-(e) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
     these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds;
     ``cases``: only the cases of blocks (b), (d) and (e) with these labels). ``checkpoint(out)`` after
@@ -148,10 +150,12 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
         on_exo = exo if clean_model is None else exotendons_of(clean_model)
         for kind, noise in CLEAN_NOISES.items():
             for seed in range(clean_seeds):
-                r = run_matrix_case(on, on_exo, [], seeds=(700 + 3 * seed, 701 + 3 * seed), heldout_seed=702 + 3 * seed,
-                                    **noise)
-                out["f"].append(r | {"case": f"clean, {kind}, seed {seed}", "noise_kind": kind,
-                                     "right": r["verdict"] == "none", "clean": True})
+                inputs = (700 + 3 * seed,) * 2 if repeated else (700 + 3 * seed, 701 + 3 * seed)
+                r = run_matrix_case(on, on_exo, [], seeds=inputs, heldout_seed=702 + 3 * seed,
+                                    noise_seeds=(900 + 2 * seed, 901 + 2 * seed) if repeated else None, **noise)
+                label = f"clean, {kind}, seed {seed}" + (", repeated input" if repeated else "")
+                out["f"].append(r | {"case": label, "noise_kind": kind, "right": r["verdict"] == "none",
+                                     "clean": True, "noise_source": r["noise"].get("source")})
                 checkpoint(out)
                 bar.advance(task)
     if "d" in blocks:
@@ -213,6 +217,8 @@ def main() -> None:
                         "labels (as the tables print them)")
     parser.add_argument("--model", type=Path, default=None, help="base matrix and block (f): this MJCF instead of the "
                         "virtual rig")
+    parser.add_argument("--repeated", action="store_true", help="block (f): the two fitting trials repeat one "
+                        "input, each with its own noise")
     parser.add_argument("--settle-s", type=float, default=0.0, help="base matrix: trials start at rest after this "
                         "settling (synth --settle-s; default 0: from the straight finger)")
     args = parser.parse_args()
@@ -228,7 +234,8 @@ def main() -> None:
             task = bar.add_task("identification matrix, extended blocks", total=None)
             clean_model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else None
             blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
-                                     args.first_pair, args.clean_seeds, args.cases, checkpoint, clean_model)
+                                     args.first_pair, args.clean_seeds, args.cases, checkpoint, clean_model,
+                                     args.repeated)
         block_tables(console, blocks)
         checkpoint(blocks)
         console.print(f"wrote {path}")

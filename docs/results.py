@@ -125,6 +125,14 @@ JOBS: dict[str, Job] = {
         "the discrepancy workflow's base matrix on the default patient (about 20 min on 2 cores)",
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
+    "diagnose_clean": Job(
+        "block (f): clean data on the default patient, noise of four colours, one trial per input (about 4 min)",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks f --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_clean.json"]),
+    "diagnose_clean_repeated": Job(
+        "block (f) with the two fitting trials repeating one input (the noise's size from their difference)",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks f --repeated --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_clean_repeated.json"]),
     "optimise": Job(
         "design optimisation against the 2592-case grid on the default patient (about 9 min on 2 cores)",
         [f"fingerexo sweep configs/stiffness.yaml --workers 2 --series none --out {SCRATCH}/stiffness",

@@ -161,15 +161,19 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
              duration_s: float = 10.0, seeds=FIT_SEEDS, heldout_seed: int = HELDOUT_SEED,
              workers: int | None = None, noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
              input_delay_s: float = 0.0, input_design: str = "multisine", settle_s: float = 0.0,
-             truth_model: mujoco.MjModel | None = None, noise_ar1_rho: float | None = None) -> dict:
+             truth_model: mujoco.MjModel | None = None, noise_ar1_rho: float | None = None,
+             noise_seeds: tuple[int, ...] | None = None) -> dict:
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed, AR(1) or
     drifting noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result.
     ``truth_model``: the trials come from it (an MJCF edit the library has no effect for), the diagnosis
-    works on ``model``."""
+    works on ``model``. ``noise_seeds``: the fitting trials' noise drawn apart from their inputs (one per
+    seed; equal ``seeds`` then repeat one input, as a rig repeats a motion)."""
     noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s,
                  input_design=input_design, settle_s=settle_s, noise_ar1_rho=noise_ar1_rho)
     source = model if truth_model is None else truth_model
-    fit = [synthesize(source, exotendons, duration_s, seed=s, effects=hidden, **noise) for s in seeds]
+    noise_of = noise_seeds or (None,) * len(seeds)
+    fit = [synthesize(source, exotendons, duration_s, seed=s, effects=hidden, noise_seed=n, **noise)
+           for s, n in zip(seeds, noise_of)]
     held = [synthesize(source, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
     truth = synthesize(source, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
                        input_delay_s=input_delay_s, input_design=input_design, settle_s=settle_s)
