@@ -20,7 +20,7 @@ from tests.conftest import CONFIGS
 ROOT = CONFIGS.parent
 DOCS = ROOT / "docs"
 RESULTS = DOCS / "results"
-INCLUDE = re.compile(r'^--8<-- "results/([\w-]+)\.md"\s*$', re.M)
+INCLUDE = re.compile(r'^[ \t]*--8<-- "results/([\w-]+)\.md"\s*$', re.M)
 
 
 def results_module():

@@ -90,6 +90,29 @@ def test_repeated_trials_give_the_noise_size_of_any_colour_drift_included():
     assert not np.allclose(a.angle_rad[joints[0]], b.angle_rad[joints[0]]), "the noise differs between repeats"
 
 
+def test_slow_noise_on_clean_data_with_a_repeated_input_gets_none_and_its_size_from_the_repeat():
+    """AR(1) noise of rho 0.95 plus 0.2 deg of drift (0.45 deg in all), no hidden effect, on the default
+    patient: with the two fitting trials repeating one input (each its own noise), the noise's size is read
+    from their difference, within 25 % of the truth, and nothing is named, verdict ``none``; from one trial
+    per input the same noise reads as a gap above the floor (the spectrum sees only its band above 3 Hz)."""
+    import mujoco
+
+    from tests.conftest import MODELS
+
+    model = mujoco.MjModel.from_xml_path(str(MODELS / "finger_exo.xml"))
+    noise = dict(noise_deg=0.4, noise_ar1_rho=0.95, drift_deg=0.2, duration_s=6.0)
+    truth = np.sqrt(0.4**2 + 0.2**2)
+    for seed in range(2):
+        r = run_matrix_case(model, EXO, [], seeds=(700 + 3 * seed,) * 2, heldout_seed=702 + 3 * seed,
+                            noise_seeds=(900 + 2 * seed, 901 + 2 * seed), **noise)
+        assert r["noise"]["source"] == "repeats" and r["noise"]["repeated_pairs"] == 1
+        assert np.rad2deg(r["noise"]["sd_rad"]) == pytest.approx(truth, rel=0.25)
+        assert not r["named"] and r["verdict"] == "none", r["verdict"]
+    one_per_input = run_matrix_case(model, EXO, [], seeds=(700, 701), heldout_seed=702, **noise)
+    assert one_per_input["noise"]["source"] == "spectrum"
+    assert np.rad2deg(one_per_input["noise"]["sd_rad"]) < 0.75 * truth
+
+
 def test_synthetic_ar1_noise_has_its_size_and_its_correlation():
     """The AR(1) noise a synthetic trial can carry (slow noise, ``synth``'s and the matrix's): the SD asked
     for and a lag-1 autocorrelation of rho."""
