@@ -13,6 +13,21 @@ MODELS = REPO / "models"
 CONFIGS = REPO / "configs"
 
 
+def pytest_configure(config):
+    """Compile the CMC's numba kernels once, in this (controlling) process, before any test or worker runs:
+    their cache in ``__pycache__`` is then loaded by every xdist worker and every CLI subprocess, instead of
+    each process that runs a trial first on a fresh checkout compiling them all itself (~12 s each)."""
+    if hasattr(config, "workerinput"):          # an xdist worker: the controller has done it
+        return
+    try:
+        from fingerexo_cli.batch.plan import load_trial
+        from fingerexo_cli.sim.trial import run_trial
+
+        run_trial(load_trial(CONFIGS / "healthy.yaml", ["trajectory.duration_s=0.05"]))
+    except Exception:                             # the tests report what is wrong; this only saves time
+        pass
+
+
 def shared_path(*parts: str) -> Path:
     path = SHARED.joinpath(*parts)
     if not path.exists():

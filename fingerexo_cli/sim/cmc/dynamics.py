@@ -56,6 +56,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from numba import njit
+from scipy.linalg.lapack import dgesv as _dgesv
 
 
 VELOCITY_STEP = 1e-6   # m/s (or rad/s) for the actuator force-velocity derivative
@@ -85,6 +86,7 @@ class Linearizer:
         split = self._on_reduced[self._k_dofs]
         self._k_split = (self._k_dofs[split], self._k_dofs[~split])      # default columns: reduced model, full
         self.mass = np.zeros((model.nv, model.nv))
+        self._solve_rhs = np.zeros((model.nv, model.nu + 1))
         self.damping = np.zeros((model.nv, model.nv))
         self.dforce_dvel = np.zeros(model.nu)
         self._force_unit_dv = np.zeros(model.nu)
@@ -211,12 +213,20 @@ class Linearizer:
         mujoco.mj_fullM(m, data, self.mass)
         self._stiffness(data, columns)
         n_eq = self._equality_rows(data)
-        try:
-            solved = _interval_solve(self.mass, self.moment, self.dforce_dvel, m.dof_damping, self.stiffness,
-                                     self.force_per_unit, self._frc[0], v.qvel, self.horizon_s, self._eq_jac[:n_eq],
-                                     self.damping, self.qacc_per_unit, self.qacc0)
-        except np.linalg.LinAlgError:
-            raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K") from None
+        h = self.horizon_s
+        # D's product and the solve are NumPy's and LAPACK's own calls (numba's bindings to them take
+        # ~12 s to compile and ~0.5 s to load in every process, for ~10 us per interval)
+        self.damping[:] = (self.moment.T * self.dforce_dvel) @ self.moment
+        lhs = _interval_matrix(self.mass, self.damping, m.dof_damping, self.stiffness, h)
+        b = self._solve_rhs
+        _interval_rhs(self.moment, self.force_per_unit, self._frc[0], self.stiffness @ v.qvel, h, b)
+        if n_eq:
+            b = np.hstack([b, self._eq_jac.T])
+        _, _, solved, info = _dgesv(lhs, b, overwrite_a=True)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular interval mass matrix M - T D - T^2 K")
+        self.qacc_per_unit[:] = solved[:, :m.nu].T
+        self.qacc0[:] = solved[:, m.nu]
         if n_eq:
             self._project(data, solved[:, m.nu + 1:])
 
@@ -414,43 +424,30 @@ def _constant_force(passive, bias, applied, constraint, at_zero, out) -> None:
 
 
 @njit(cache=True)
-def _interval_solve(mass, moment, dforce_dvel, dof_damping, stiffness, force_per_unit, constant, qvel, h, eq_jac,
-                    damping, qacc_per_unit, qacc0):
-    """The interval map of the module docstring: D = R^T diag(df/dv) R - joint damping (into ``damping``),
-    A = M - T D - T^2 K, and A^-1 [R^T g_i ..., f0 + T K v, J^T] (``constant`` updated to f0 + T K v); the
-    actuators' columns into ``qacc_per_unit`` (rows), the constant's into ``qacc0``; returns the solution.
-    NumPy's and LAPACK's operations in the order and memory layout the NumPy code used (the product's
-    temporary Fortran-ordered, as NumPy's transpose made it), so the map is the same to the last bit."""
-    nu, nv = moment.shape
-    weighted = np.empty((nu, nv)).T
-    for i in range(nv):
-        for a in range(nu):
-            weighted[i, a] = moment[a, i] * dforce_dvel[a]
-    damping[:, :] = weighted @ moment
-    for i in range(nv):
-        damping[i, i] = damping[i, i] - dof_damping[i]
+def _interval_matrix(mass, damping, dof_damping, stiffness, h):
+    """A = M - T D - T^2 K, D's diagonal less the joints' damping first (in ``damping``), NumPy's
+    operations in their order; a new array (LAPACK's solve overwrites it)."""
+    n = mass.shape[0]
     hh = h * h
-    lhs = np.empty((nv, nv))
-    for i in range(nv):
-        for j in range(nv):
-            lhs[i, j] = (mass[i, j] - h * damping[i, j]) - hh * stiffness[i, j]
-    stiffness_velocity = stiffness @ qvel
-    n_eq = eq_jac.shape[0]
-    b = np.empty((nv, nu + 1 + n_eq))
+    for i in range(n):
+        damping[i, i] = damping[i, i] - dof_damping[i]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = (mass[i, j] - h * damping[i, j]) - hh * stiffness[i, j]
+    return out
+
+
+@njit(cache=True)
+def _interval_rhs(moment, force_per_unit, constant, stiffness_velocity, h, b) -> None:
+    """The interval map's right-hand sides into ``b``: column i < nu is R^T g_i (actuator i's force per
+    unit x), the last the constant force plus T K v (``constant`` updated with it)."""
+    nu, nv = moment.shape
     for i in range(nv):
         constant[i] = constant[i] + h * stiffness_velocity[i]
         for a in range(nu):
             b[i, a] = moment[a, i] * force_per_unit[a]
         b[i, nu] = constant[i]
-        for e in range(n_eq):
-            b[i, nu + 1 + e] = eq_jac[e, i]
-    solved = np.linalg.solve(lhs, b)
-    for a in range(nu):
-        for i in range(nv):
-            qacc_per_unit[a, i] = solved[i, a]
-    for i in range(nv):
-        qacc0[i] = solved[i, nu]
-    return solved
 
 
 @njit(cache=True)
