@@ -148,12 +148,6 @@ def _failed(n_x: int, n_t: int, status: str) -> QPResult:
     return QPResult(x=np.full(n_x, np.nan), error=np.full(n_t, np.nan), status=status, ok=False)
 
 
-def _f8(x) -> np.ndarray:
-    """``x`` as a C-contiguous float64 array (no copy where it is one already)."""
-    return x if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.flags.c_contiguous else \
-        np.ascontiguousarray(x, dtype=np.float64)
-
-
 @njit(cache=True)
 def _np_max(a: float, b: float) -> float:
     """NumPy's clip lower step: a if a is NaN, else (a if a > b else b)."""
@@ -259,7 +253,7 @@ class DaqpQP:
         n_x = self.n_x
         # gain keeps its memory layout (the loop's is a transpose): G x below is then NumPy's on the same array
         gain = np.asarray(gain, dtype=np.float64)
-        rhs, x_lo, x_hi, weights, cost = _f8(rhs), _f8(x_lo), _f8(x_hi), _f8(weights), _f8(cost)
+        rhs, x_lo, x_hi, weights, cost = (np.ascontiguousarray(v, dtype=np.float64) for v in (rhs, x_lo, x_hi, weights, cost))
         root_c, x_top = self._root_c, self._x_top
         # equalities (sense 5): the rows, and a pinned variable (lo == hi: a device's exotendon)
         changed = _least_distance_form(gain, rhs, x_lo, x_hi, weights, cost, self._hard, self._a, self._lower,
