@@ -81,6 +81,11 @@ JOBS: dict[str, Job] = {
         "every finding of the paper over the 8 members of the plausible calibration ensemble",
         [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_ensemble"], render="markdown",
         setup=[f"fingerexo reproduce --ensemble models/ensemble_plausible.csv --out {SCRATCH}/reproduce_ensemble"]),
+    "scorecard_ensemble_full": Job(
+        "the same over the paper's whole 2592-case grid (8 x 2592 cases: about half an hour on 2 cores)",
+        [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_ensemble_full"], render="markdown",
+        setup=[f"fingerexo reproduce --ensemble models/ensemble_plausible.csv --full "
+               f"--out {SCRATCH}/reproduce_ensemble_full"]),
     "scorecard_ensemble_rocking": Job(
         "the same over the rocking topology's ensemble",
         [f"{PY} docs/scorecard_table.py {SCRATCH}/reproduce_ensemble_rocking"], render="markdown",
