@@ -28,17 +28,21 @@ issue's matrix asks (the effect's family and location named, or ``partial`` wher
 * (f) clean data under noise of four colours, 0.4 deg each: white, low-passed at 5 Hz, AR(1) with
   rho = 0.95 (slow: its corner near 0.8 Hz), and that AR(1) plus 0.2 deg of drift; ``--clean-seeds``
   seeds each (right: the verdict ``none``; a ``partial`` with nothing named is a gap the noise model took
-  for more than noise). With ``--model`` it runs on that model (the default patient). ``--repeated``: the
+  for more than noise). ``--repeated``: the
   two fitting trials repeat one input, each with its own noise (``synth --noise-seed``), so the noise's
   size is read from their difference (``noise.source: repeats``), whatever its colour.
 
     python benchmarks/bench_diagnose.py [--quick] [--effects NAME ...] [--blocks base a b c d e] [--pairs N]
                                         [--first-pair K] [--clean-seeds N] [--cases LABEL ...] [--model MJCF]
 
-``--model``: the base matrix on another model than the virtual rig (e.g. ``models/finger_exo.xml``, the
+``--model``: every block on another model than the virtual rig (e.g. ``models/finger_exo.xml``, the
 calibrated default), with the rig's magnitudes; a case whose location the model lacks (the strap hinges
-of interface compliance on the strapped topology) is left out and said so. ``--settle-s S``: the base
-matrix's trials start at rest (``synth --settle-s``).
+of interface compliance on the strapped topology) is left out and said so. ``--input``: the trials'
+input design (``synth --input``): by default ``multisine`` on the rig (sized for it) and ``poses`` on
+``--model`` (a path of postures where that finger holds still under constant tensions, planned on the
+model: ``workflows/diagnose/poses.py``; the rig's multisines would drive the calibrated default into its
+PIP stop), where block (e) compares nothing (one design). ``--settle-s S``: the trials start at rest
+(``synth --settle-s``; default 0 on the rig, 1 s on ``--model``).
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.run import exotendons_of
+from fingerexo_cli.workflows.diagnose.synth import INPUTS
 from fingerexo_cli.workflows.diagnose.matrix import (CASES, INPUT_DELAY_S, NOISE_LEVELS_DEG, OUTSIDE_LIBRARY, edited,
                                                       passes, rig_model, rig_text, run_matrix_case)
 TWO_EFFECTS = (EffectInstance("joint_damping", "mcp", {"c_Nms": 3e-3, "exponent": 1.0}),
@@ -80,27 +85,35 @@ def _right(r: dict, expect: str = "named") -> bool:
 def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, task,
                     effects: list[str] | None = None, first_pair: int = 0,
                     clean_seeds: int = 10, cases: list[str] | None = None,
-                    checkpoint=lambda out: None, clean_model=None, repeated: bool = False) -> dict[str, list[dict]]:
-    """Blocks (a)-(e) of the module docstring: rows with 'block', 'case', 'right' (``effects``: only
+                    checkpoint=lambda out: None, repeated: bool = False, source: str | Path | None = None,
+                    trials: dict | None = None) -> dict[str, list[dict]]:
+    """Blocks (a)-(f) of the module docstring on ``model`` (``source``: its MJCF text or file, for block
+    (d)'s edits; the rig's by default): rows with 'block', 'case', 'right' (``effects``: only
     these effects in blocks (a) and (c), none with an empty list; ``clean_seeds``: block (c)'s clean seeds;
-    ``cases``: only the cases of blocks (b), (d) and (e) with these labels). ``checkpoint(out)`` after
+    ``cases``: only the cases of blocks (b), (d) and (e) with these labels). ``trials``: the trials' input
+    design and settling (``run_matrix_case``'s ``input_design``, ``settle_s``). ``checkpoint(out)`` after
     every case."""
+    trials = trials or {}
     by_name = {c.name: c for c in CASES}
+
+    def present(*instances: EffectInstance) -> bool:       # the strapped topology has no strap hinges
+        return all(i.location in i.effect.locations(model, exo) for i in instances)
+
     out: dict[str, list[dict]] = {}
     wanted = (lambda label: True) if not cases else (lambda label: label in cases)
     if "a" in blocks:
         out["a"] = []
         for name, location in SECOND_FORMS.items():
-            if effects and name not in effects:
+            if (effects and name not in effects) or not present(by_name[name].instance("large")):
                 continue
             for noise in NOISE_LEVELS_DEG:
-                r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise)
+                r = run_matrix_case(model, exo, [by_name[name].instance("large")], noise, **trials)
                 out["a"].append(r | {"case": f"{name}@{location}, {noise:g} deg", "right": _right(r)})
                 checkpoint(out)
                 bar.advance(task)
         if not effects or "joint_damping" in effects:
             for noise in NOISE_LEVELS_DEG:
-                r = run_matrix_case(model, exo, [POWER_LAW_DAMPING], noise)
+                r = run_matrix_case(model, exo, [POWER_LAW_DAMPING], noise, **trials)
                 right = _right(r) and any(e["name"] == "joint_damping" and abs(e["parameters"]["exponent"] - 1.0) > 0.1
                                           for e in r["named"])
                 out["a"].append(r | {"case": f"joint_damping (power law, n = 0.5)@mcp, {noise:g} deg", "right": right})
@@ -108,26 +121,27 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 bar.advance(task)
     if "b" in blocks:
         screened = [c for c in CASES if c.name not in SECOND_FORMS]
-        pairs = [(x, y) for i, x in enumerate(screened) for y in screened[i + 1:] if x.location != y.location]
+        pairs = [(x, y) for i, x in enumerate(screened) for y in screened[i + 1:]
+                 if x.location != y.location and present(x.instance("large"), y.instance("large"))]
         out["b"] = []
         for x, y in pairs[first_pair:None if n_pairs is None else first_pair + n_pairs]:
             label = f"{x.name}@{x.location} + {y.name}@{y.location}"
             if not wanted(label):
                 continue
-            r = run_matrix_case(model, exo, [x.instance("large"), y.instance("large")], 0.2)
+            r = run_matrix_case(model, exo, [x.instance("large"), y.instance("large")], 0.2, **trials)
             out["b"].append(r | {"case": label, "right": _right(r)})
             checkpoint(out)
             bar.advance(task)
     if "c" in blocks:
         out["c"] = []
-        for case in (c for c in CASES if effects is None or c.name in effects):
-            r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED)
+        for case in (c for c in CASES if (effects is None or c.name in effects) and present(c.instance("large"))):
+            r = run_matrix_case(model, exo, [case.instance("large")], **COLOURED, **trials)
             out["c"].append(r | {"case": f"{case.name}@{case.location}", "right": _right(r)})
             checkpoint(out)
             bar.advance(task)
         for seed in range(clean_seeds):
             r = run_matrix_case(model, exo, [], seeds=(400 + 3 * seed, 401 + 3 * seed), heldout_seed=402 + 3 * seed,
-                                **COLOURED)
+                                **COLOURED, **trials)
             out["c"].append(r | {"case": f"clean, seed {seed}", "right": not r["named"], "clean": True})
             checkpoint(out)
             bar.advance(task)
@@ -136,23 +150,23 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
         stiffness = by_name["nonlinear_passive_stiffness"].instance("large")
         for friction in (EffectInstance("coulomb_friction", "dip", {"f_Nm": 1e-3}),
                          EffectInstance("joint_damping", "dip", {"c_Nms": 1e-3, "exponent": 1.0})):
-            for design in ("multisine", "staircase"):
+            designs = ("multisine", "staircase") if trials.get("input_design", "multisine") != "poses" else ("poses",)
+            for design in designs:
                 label = f"{friction.name}@dip + stiffness@pip, 0.4 deg, {design}"
                 if not wanted(label):
                     continue
-                r = run_matrix_case(model, exo, [friction, stiffness], 0.4, input_design=design)
+                r = run_matrix_case(model, exo, [friction, stiffness], 0.4, **(trials | {"input_design": design}))
                 out["e"].append(r | {"case": label, "right": bool(r["named_exactly"])})
                 checkpoint(out)
                 bar.advance(task)
     if "f" in blocks:
         out["f"] = []
-        on = model if clean_model is None else clean_model
-        on_exo = exo if clean_model is None else exotendons_of(clean_model)
         for kind, noise in CLEAN_NOISES.items():
             for seed in range(clean_seeds):
                 inputs = (700 + 3 * seed,) * 2 if repeated else (700 + 3 * seed, 701 + 3 * seed)
-                r = run_matrix_case(on, on_exo, [], seeds=inputs, heldout_seed=702 + 3 * seed,
-                                    noise_seeds=(900 + 2 * seed, 901 + 2 * seed) if repeated else None, **noise)
+                r = run_matrix_case(model, exo, [], seeds=inputs, heldout_seed=702 + 3 * seed,
+                                    noise_seeds=(900 + 2 * seed, 901 + 2 * seed) if repeated else None, **noise,
+                                    **trials)
                 label = f"clean, {kind}, seed {seed}" + (", repeated input" if repeated else "")
                 out["f"].append(r | {"case": label, "noise_kind": kind, "right": r["verdict"] == "none",
                                      "clean": True, "noise_source": r["noise"].get("source")})
@@ -160,7 +174,7 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 bar.advance(task)
     if "d" in blocks:
         out["d"] = []
-        text = rig_text()                    # the extended blocks run on the rig
+        text = rig_text() if source is None else source
         for kind, edit in OUTSIDE_LIBRARY.items():
             truth = None if edit is None else edited(text, edit)
             for noise in NOISE_LEVELS_DEG:
@@ -168,7 +182,7 @@ def extended_blocks(model, exo, blocks: list[str], n_pairs: int | None, bar, tas
                 if not wanted(label):
                     continue
                 r = run_matrix_case(model, exo, [], noise, input_delay_s=INPUT_DELAY_S if edit is None else 0.0,
-                                    truth_model=truth)
+                                    truth_model=truth, **trials)
                 out["d"].append(r | {"case": label, "right": _right(r, "partial")})
                 checkpoint(out)
                 bar.advance(task)
@@ -215,15 +229,26 @@ def main() -> None:
                         "--effects with no names: the clean seeds alone)")
     parser.add_argument("--cases", nargs="*", default=None, help="blocks (b), (d), (e): only the cases with these "
                         "labels (as the tables print them)")
-    parser.add_argument("--model", type=Path, default=None, help="base matrix and block (f): this MJCF instead of the "
-                        "virtual rig")
+    parser.add_argument("--model", type=Path, default=None, help="every block on this MJCF instead of the virtual rig")
+    parser.add_argument("--input", choices=INPUTS, default=None, help="the trials' input design (synth --input; "
+                        "default: multisine on the rig, poses on --model)")
     parser.add_argument("--repeated", action="store_true", help="block (f): the two fitting trials repeat one "
                         "input, each with its own noise")
-    parser.add_argument("--settle-s", type=float, default=0.0, help="base matrix: trials start at rest after this "
-                        "settling (synth --settle-s; default 0: from the straight finger)")
+    parser.add_argument("--settle-s", type=float, default=None, help="trials start at rest after this settling "
+                        "(synth --settle-s; default: 0 on the rig, from the straight finger; 1 s on --model)")
     args = parser.parse_args()
+    design = args.input or ("poses" if args.model else "multisine")
+    settle_s = args.settle_s if args.settle_s is not None else (1.0 if args.model else 0.0)
+    trials = {"input_design": design, "settle_s": settle_s}
+    model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else rig_model()
+    exo = exotendons_of(model)
+    console = Console()
+    console.print(f"model: {args.model or 'the virtual rig'}; inputs: {design}, settled {settle_s:g} s")
+    missing = [c for c in CASES if c.location not in c.instance("large").effect.locations(model, exo)]
+    if missing:
+        console.print(f"left out (no such location in {args.model}): "
+                      + ", ".join(f"{c.name}@{c.location}" for c in missing))
     if set(args.blocks) - {"base"}:
-        console, model = Console(), rig_model()
         args.out.parent.mkdir(parents=True, exist_ok=True)
         path = args.out.with_name(args.out.stem + "_blocks.json")
 
@@ -232,24 +257,15 @@ def main() -> None:
 
         with Progress(console=console) as bar:
             task = bar.add_task("identification matrix, extended blocks", total=None)
-            clean_model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else None
-            blocks = extended_blocks(model, exotendons_of(model), args.blocks, args.pairs, bar, task, args.effects,
-                                     args.first_pair, args.clean_seeds, args.cases, checkpoint, clean_model,
-                                     args.repeated)
+            blocks = extended_blocks(model, exo, args.blocks, args.pairs, bar, task, args.effects,
+                                     args.first_pair, args.clean_seeds, args.cases, checkpoint, args.repeated,
+                                     args.model, trials)
         block_tables(console, blocks)
         checkpoint(blocks)
         console.print(f"wrote {path}")
         if "base" not in args.blocks:
             return
-    console = Console()
-    model = mujoco.MjModel.from_xml_path(str(args.model)) if args.model else rig_model()
-    exo = exotendons_of(model)
-    cases = [c for c in CASES if not args.effects or c.name in args.effects]
-    missing = [c for c in cases if c.location not in c.instance("large").effect.locations(model, exo)]
-    if missing:
-        console.print(f"left out (no such location in {args.model}): "
-                      + ", ".join(f"{c.name}@{c.location}" for c in missing))
-        cases = [c for c in cases if c not in missing]
+    cases = [c for c in CASES if (not args.effects or c.name in args.effects) and c not in missing]
     magnitudes = ("large",) if args.quick else ("small", "large")
     noises = args.noise or (NOISE_LEVELS_DEG[:1] if args.quick else NOISE_LEVELS_DEG)
     none_seeds = range(3) if args.quick else range(10)
@@ -259,7 +275,7 @@ def main() -> None:
         for case in cases:
             for magnitude in magnitudes:
                 for noise in noises:
-                    r = run_matrix_case(model, exo, [case.instance(magnitude)], noise, settle_s=args.settle_s)
+                    r = run_matrix_case(model, exo, [case.instance(magnitude)], noise, **trials)
                     r |= {"effect": case.name, "location": case.location, "magnitude": magnitude, "noise_deg": noise,
                           "pass": passes(r, noise)}
                     rows.append(r)
@@ -267,12 +283,12 @@ def main() -> None:
         nones = []
         for seed in none_seeds:
             r = run_matrix_case(model, exo, [], 1.0, seeds=(100 + 3 * seed, 101 + 3 * seed), heldout_seed=102 + 3 * seed,
-                                settle_s=args.settle_s)
+                                **trials)
             nones.append(r)
             bar.advance(task)
-        two = run_matrix_case(model, exo, list(TWO_EFFECTS), 0.2, settle_s=args.settle_s)
+        two = run_matrix_case(model, exo, list(TWO_EFFECTS), 0.2, **trials)
         bar.advance(task)
-        timing = run_matrix_case(model, exo, [cases[0].instance("large")], 0.2, settle_s=args.settle_s)
+        timing = run_matrix_case(model, exo, [cases[0].instance("large")], 0.2, **trials)
         bar.advance(task)
 
     table = Table(title="identification matrix: right effect and location / curve error / gap shrink")

@@ -127,7 +127,7 @@ JOBS: dict[str, Job] = {
     "examples": Job(
         "the shipped examples on MyoSuite's models", [f"{PY} docs/examples_table.py"], render="markdown"),
     "diagnose_default": Job(
-        "the discrepancy workflow's base matrix on the default patient (about 20 min on 2 cores)",
+        "the discrepancy workflow's base matrix on the default patient, its pose-path inputs (about 20 min)",
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
     "diagnose_clean": Job(
@@ -138,6 +138,18 @@ JOBS: dict[str, Job] = {
         "block (f) with the two fitting trials repeating one input (the noise's size from their difference)",
         [f"{PY} benchmarks/bench_diagnose.py --blocks f --repeated --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_clean_repeated.json"]),
+    "diagnose_forms": Job(
+        "block (a) on the default patient: each effect's second functional form",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks a --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_forms.json"]),
+    "diagnose_coloured": Job(
+        "block (c) on the default patient: every effect under low-passed noise with drift, and clean seeds",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks c --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_coloured.json"]),
+    "diagnose_outside": Job(
+        "block (d) on the default patient: effects outside the library (right: never explained)",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks d --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_outside.json"]),
     "optimise": Job(
         "design optimisation against the 2592-case grid on the default patient (about 9 min on 2 cores)",
         [f"fingerexo sweep configs/stiffness.yaml --workers 2 --series none --out {SCRATCH}/stiffness",

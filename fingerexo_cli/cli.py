@@ -256,13 +256,16 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
                                                             help="also write the finger-side tension a load "
                                                                  "cell reads (force_finger_<EXO>), with this noise SD, N"),
           seed: int = typer.Option(0, "--seed", help="seed of the input multisines and the noise"),
-          input_design: str = typer.Option("multisine", "--input", help="input tensions: multisine, or staircase "
-                                           "(levels held 1 s, joined by ramps at two speeds)"),
+          input_design: str = typer.Option("auto", "--input", help="input tensions: poses (along postures where the "
+                                           "finger holds still under constant tensions), multisine, staircase "
+                                           "(levels held 1 s, joined by ramps at two speeds); auto: poses where "
+                                           "the model's finger has such a path, multisine otherwise"),
           duration_s: float = typer.Option(10.0, "--duration-s", help="trial length, s (0.1-600)", min=0.1, max=600),
           rate_hz: float = typer.Option(100.0, "--rate-hz", help="sample rate, Hz (1-10000, at most the model's "
                                         "simulation rate)", min=1, max=10_000),
-          settle_s: float = typer.Option(0.0, "--settle-s", min=0, max=60, help="seconds the finger first settles "
-                                         "under the first tensions, unrecorded, so the trial starts at rest"),
+          settle_s: Optional[float] = typer.Option(None, "--settle-s", min=0, max=60, help="seconds the finger first "
+                                                   "settles under the first tensions, unrecorded, so the trial "
+                                                   "starts at rest (default: 1 with poses, 0 otherwise)"),
           noise_seed: Optional[int] = typer.Option(None, "--noise-seed", help="draw the noise apart from the inputs: "
                                                    "trials of one --seed and other noise seeds repeat one input"),
           list_effects: bool = typer.Option(False, "--list-effects", help="print the effect library and exit")):
@@ -275,7 +278,8 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
     from fingerexo_cli.model.effects import parse_effects
     from fingerexo_cli.io.measured import write_measured
     from fingerexo_cli.workflows.diagnose.run import exotendons_of
-    from fingerexo_cli.workflows.diagnose.synth import synthesize
+    from fingerexo_cli.workflows.diagnose.poses import NoStablePath
+    from fingerexo_cli.workflows.diagnose.synth import INPUTS, synthesize
     from fingerexo_cli.model.build import load_model
 
     built = load_model(model)
@@ -295,19 +299,33 @@ def synth(out: Optional[Path] = typer.Option(None, "--out", help="measured-trial
         raise SpecError("synth: option '--out' is required (a .csv or .parquet file)")
     if not exotendons:
         raise ModelError(f"--model {model}: the model has no exotendon actuator (TFD, TFP, TE): no cable to drive")
-    if input_design not in ("multisine", "staircase"):
-        raise SpecError(f"--input: '{input_design}' is not an input design (allowed: multisine, staircase)")
+    if input_design not in INPUTS + ("auto",):
+        raise SpecError(f"--input: '{input_design}' is not an input design (allowed: auto, {', '.join(INPUTS)})")
     hidden = parse_effects(effect, location, param, built, exotendons)
     if rate_hz * built.opt.timestep > 1.0 + 1e-9:
         raise SpecError(f"--rate-hz {rate_hz:g}: above the model's simulation rate ({1 / built.opt.timestep:g} Hz)")
     if noise_cutoff_hz is not None and noise_cutoff_hz >= rate_hz / 2:
         raise SpecError(f"--noise-cutoff-hz {noise_cutoff_hz:g}: must be below half the sample rate ({rate_hz / 2:g} Hz)")
-    trial = synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
-                       effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
-                       load_cell_noise_N=load_cell_noise_n, input_design=input_design, settle_s=settle_s,
-                       noise_seed=noise_seed)
+
+    def synthesized(design: str):
+        return synthesize(built, exotendons, duration_s=duration_s, rate_hz=rate_hz, noise_deg=noise_deg, seed=seed,
+                          effects=hidden, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg,
+                          load_cell_noise_N=load_cell_noise_n, input_design=design,
+                          settle_s=settle_s if settle_s is not None else (1.0 if design == "poses" else 0.0),
+                          noise_seed=noise_seed)
+
+    design, why = ("poses" if input_design == "auto" else input_design), ""
+    try:
+        trial = synthesized(design)
+    except NoStablePath as error:
+        if input_design != "auto":
+            raise ModelError(f"--model {model}: --input poses: {error}") from None
+        design, why = "multisine", f" ({error})"
+        trial = synthesized(design)
     named = ", ".join(f"{e.name} at {e.location}" for e in hidden) or "no hidden effect"
-    console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named})")
+    settled = settle_s if settle_s is not None else (1.0 if design == "poses" else 0.0)
+    console.print(f"wrote {write_measured(out, trial)} ({len(trial.time_s)} samples; {named}; "
+                  f"inputs {design}{why}, settled {settled:g} s)")
 
 
 @app.command()

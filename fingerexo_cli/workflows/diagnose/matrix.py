@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -151,8 +152,12 @@ OUTSIDE_LIBRARY = {
 INPUT_DELAY_S = 0.05
 
 
-def edited(model_text: str, edit) -> mujoco.MjModel:
-    spec = mujoco.MjSpec.from_string(model_text)
+def edited(model_source: str | Path, edit) -> mujoco.MjModel:
+    """The model of ``model_source`` (MJCF text, or the path of an MJCF file) compiled after ``edit(spec)``."""
+    if isinstance(model_source, Path):
+        spec = mujoco.MjSpec.from_file(str(model_source))
+    else:
+        spec = mujoco.MjSpec.from_string(model_source)
     edit(spec)
     return spec.compile()
 
@@ -166,17 +171,17 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed, AR(1) or
     drifting noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result.
     ``truth_model``: the trials come from it (an MJCF edit the library has no effect for), the diagnosis
-    works on ``model``. ``noise_seeds``: the fitting trials' noise drawn apart from their inputs (one per
+    works on ``model`` (and a ``poses`` input is planned on it, as an experimenter plans on the model they have). ``noise_seeds``: the fitting trials' noise drawn apart from their inputs (one per
     seed; equal ``seeds`` then repeat one input, as a rig repeats a motion)."""
     noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s,
                  input_design=input_design, settle_s=settle_s, noise_ar1_rho=noise_ar1_rho)
     source = model if truth_model is None else truth_model
     noise_of = noise_seeds or (None,) * len(seeds)
-    fit = [synthesize(source, exotendons, duration_s, seed=s, effects=hidden, noise_seed=n, **noise)
+    fit = [synthesize(source, exotendons, duration_s, seed=s, effects=hidden, noise_seed=n, design_model=model, **noise)
            for s, n in zip(seeds, noise_of)]
-    held = [synthesize(source, exotendons, duration_s, seed=heldout_seed, effects=hidden, **noise)]
+    held = [synthesize(source, exotendons, duration_s, seed=heldout_seed, effects=hidden, design_model=model, **noise)]
     truth = synthesize(source, exotendons, duration_s, noise_deg=0.0, seed=heldout_seed, effects=hidden,
-                       input_delay_s=input_delay_s, input_design=input_design, settle_s=settle_s)
+                       input_delay_s=input_delay_s, input_design=input_design, settle_s=settle_s, design_model=model)
     start = time.perf_counter()
     d = diagnose(model, exotendons, fit, held, workers=workers)
     wall = time.perf_counter() - start

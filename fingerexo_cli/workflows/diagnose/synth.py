@@ -17,6 +17,7 @@ from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.replay import cables_as_measured, replay_measured
 from fingerexo_cli.model.index import named
 from fingerexo_cli.workflows.diagnose.noise import colored
+from fingerexo_cli.workflows.diagnose.poses import pose_path_tensions
 
 FREQUENCIES_HZ = (0.15, 0.27, 0.41, 0.63, 0.9)   # multisine components (below the finger's ~4 Hz mode)
 # Chosen on the prior design (anatomy.Design()) so its finger sweeps MCP 0-70, PIP 0-55, DIP 0-90 deg (DIP
@@ -63,7 +64,7 @@ def multisine(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitu
 LEVELS = (-1.0, -0.5, 0.0, 0.5, 1.0)     # staircase: tension levels, multiples of the amplitude
 HOLD_S = 1.0                              # each level held this long (the finger comes to rest)
 RAMP_S = (0.3, 1.5)                       # level changes, fast or slow (speed reversals at two speeds)
-INPUTS = ("multisine", "staircase")
+INPUTS = ("multisine", "staircase", "poses")
 
 
 def staircase(time_s: np.ndarray, rng: np.random.Generator, base: float, amplitude: float) -> np.ndarray:
@@ -89,7 +90,7 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
                noise_cutoff_hz: float | None = None, drift_deg: float = 0.0,
                load_cell_noise_N: float | None = None, input_delay_s: float = 0.0,
                input_design: str = "multisine", settle_s: float = 0.0, noise_seed: int | None = None,
-               noise_ar1_rho: float | None = None) -> MeasuredTrial:
+               noise_ar1_rho: float | None = None, design_model: mujoco.MjModel | None = None) -> MeasuredTrial:
     """A measured trial from ``model`` with hidden ``effects`` added (none: the nominal model).
     ``noise_seed`` (not None) draws the noise apart from the inputs: trials of one ``seed`` and different
     noise seeds repeat the same input, as a rig repeats a motion (the diagnosis reads the noise's size,
@@ -100,22 +101,31 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
     load cell would read (``force_finger_<EXO>``: the tension that reached the finger in the simulation, after
     the hidden slack and friction, plus Gaussian noise of that SD). ``input_delay_s`` delays the tension that
     reaches the model behind the one recorded (a transport delay of the rig: an effect outside the
-    library, for the workflow's ``partial`` verdict). ``input_design``: ``multisine`` (the default) or
-    ``staircase`` (levels, holds and speed reversals at two speeds: :func:`staircase`). ``settle_s`` > 0:
+    library, for the workflow's ``partial`` verdict). ``input_design``: ``multisine`` (the default),
+    ``staircase`` (levels, holds and speed reversals at two speeds: :func:`staircase`) or ``poses`` (the
+    tensions that carry the nominal finger along a path of postures where it holds still under constant
+    tensions, the trial starting at rest at the first: :mod:`.poses`; for a finger that tension inputs
+    about one posture would drive into its stops, as the calibrated default; planned on ``design_model``
+    where given, ``model`` otherwise: the hidden effects never enter the plan). ``settle_s`` > 0:
     the finger first settles for that long under the first sample's tensions, unrecorded, so the trial
     starts at rest (by default it starts from the straight finger, which drops into flexion within
     0.1 s: a transient that a friction remembers, so a replay from the noisy first sample is biased)."""
     if input_design not in INPUTS:
         raise ValueError(f"input_design {input_design!r}: one of {', '.join(INPUTS)}")
-    shape = multisine if input_design == "multisine" else staircase
     rng = np.random.default_rng(seed)
     time = np.arange(0.0, duration_s + 1e-9, 1.0 / rate_hz)
-    held = dict(zip(exotendons, holding_tensions(model, exotendons)))
-    base = {e: max(BASE_TENSION_N.get(e, 2.0) + held[e] - HOLD_REF_N.get(e, held[e]), MIN_BASE_N) for e in exotendons}
-    tension = {e: shape(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
+    start: dict[str, float] = {}
+    if input_design == "poses":
+        tension, start = pose_path_tensions(model if design_model is None else design_model, exotendons, time, rng)
+    else:
+        shape = multisine if input_design == "multisine" else staircase
+        held = dict(zip(exotendons, holding_tensions(model, exotendons)))
+        base = {e: max(BASE_TENSION_N.get(e, 2.0) + held[e] - HOLD_REF_N.get(e, held[e]), MIN_BASE_N)
+                for e in exotendons}
+        tension = {e: shape(time, rng, base[e], AMPLITUDE_N.get(e, 1.0)) for e in exotendons}
     applied = {e: np.interp(time - input_delay_s, time, v) for e, v in tension.items()} if input_delay_s else tension
     simulated = _simulated(make_plan(model, exotendons, effects or []), time, applied, exotendons, outputs,
-                           int(round(settle_s * rate_hz)))
+                           int(round(settle_s * rate_hz)), start)
     noise, drift = np.deg2rad(noise_deg), np.deg2rad(drift_deg)
     if noise_seed is not None:
         rng = np.random.default_rng([seed, noise_seed])
@@ -132,15 +142,21 @@ def synthesize(model: mujoco.MjModel, exotendons: list[str], duration_s: float =
 
 
 def _simulated(plan, time: np.ndarray, applied: dict[str, np.ndarray], exotendons: list[str],
-               outputs: list[str] | None, n_settle: int):
-    """The replay of ``applied`` from the straight finger; with ``n_settle`` > 0 samples of the first
-    tensions before it, dropped again (the recorded trial starts where the finger came to rest)."""
+               outputs: list[str] | None, n_settle: int, start_rad: dict[str, float]):
+    """The replay of ``applied`` from rest at ``start_rad`` (joints not named: straight); with ``n_settle`` > 0
+    samples of the first tensions before it, dropped again (the recorded trial starts where the finger
+    came to rest)."""
+    def at_start(samples: int) -> dict[str, np.ndarray]:
+        return {j: np.full(samples, q) for j, q in start_rad.items()}
+
     if n_settle <= 0:
-        return replay_measured(plan, MeasuredTrial(Path("synthetic"), time, applied, {}, {}), exotendons, outputs)
+        return replay_measured(plan, MeasuredTrial(Path("synthetic"), time, applied, {}, at_start(len(time))),
+                               exotendons, outputs)
     dt = time[1] - time[0]
     long_time = np.r_[time[0] - dt * np.arange(n_settle, 0, -1), time]
     long = {e: np.r_[np.full(n_settle, v[0]), v] for e, v in applied.items()}
-    sim = replay_measured(plan, MeasuredTrial(Path("synthetic"), long_time, long, {}, {}), exotendons, outputs)
+    sim = replay_measured(plan, MeasuredTrial(Path("synthetic"), long_time, long, {}, at_start(len(long_time))),
+                          exotendons, outputs)
 
     def recorded(series):
         return None if series is None else {k: v[n_settle:] for k, v in series.items()}
