@@ -138,6 +138,9 @@ JOBS: dict[str, Job] = {
         "block (f) with the two fitting trials repeating one input (the noise's size from their difference)",
         [f"{PY} benchmarks/bench_diagnose.py --blocks f --repeated --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_clean_repeated.json"]),
+    "poses_map": Job(
+        "where constant cable tensions hold each shipped finger, and what the pose-path inputs sweep",
+        [f"{PY} docs/poses_table.py models/finger_exo.xml models/finger_exo_rocking.xml"], render="markdown"),
     "diagnose_forms": Job(
         "block (a) on the default patient: each effect's second functional form",
         [f"{PY} benchmarks/bench_diagnose.py --blocks a --model models/finger_exo.xml "

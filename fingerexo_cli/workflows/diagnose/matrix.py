@@ -39,8 +39,9 @@ HELDOUT_SEED = 13
 def rig_model() -> mujoco.MjModel:
     """The virtual rig the matrix is sized for: the rocking topology at its prior design values
     (``anatomy.Design`` before calibration), whose finger 1-2 N cable tensions move through its range and
-    whose links rock on strap hinges (interface compliance). The calibrated default model is 10x more
-    loaded; the matrix's magnitudes and inputs are not sized for it (README, "Discrepancy workflow")."""
+    whose links rock on strap hinges (interface compliance). On the calibrated default model (10x more
+    loaded: its rig multisines drive PIP into its stop) the matrix runs with pose-path inputs
+    (``input_design="poses"``, :mod:`.poses`) at the rig's magnitudes (docs/tutorials/diagnose.md)."""
     return mujoco.MjModel.from_xml_string(rig_text())
 
 
