@@ -45,6 +45,27 @@ def explained(c: Candidate, sigma: float, use_heldout: bool) -> bool:
 
 
 BASE_TOLERANCE = 0.01     # of a parameter's range: a nested form this close to its base value is the base form
+BOUND_TOLERANCE = 1e-3    # of a parameter's range: a fitted value this close to a limit of its range sits on it
+
+
+def at_limits(effects: list[EffectInstance]) -> list[str]:
+    """The fitted parameters that sit on a limit of the library's range for them (within BOUND_TOLERANCE of
+    it), one line each: the fit asks for more than the effect's form allows, which says that what the data
+    show is not that effect as the library has it. A limit at the parameter's neutral value is not counted
+    (0: the effect off; a nested form's base value: its simpler form, :func:`simplest`)."""
+    pinned = []
+    for inst in effects:
+        effect = LIBRARY[inst.name]
+        base = effect.base_values()
+        for p in effect.params:
+            value = inst.parameters.get(p.name)
+            if value is None:
+                continue
+            for limit in (p.lo, p.hi):
+                neutral = limit == 0.0 or base.get(p.name) == limit
+                if not neutral and abs(value - limit) <= BOUND_TOLERANCE * (p.hi - p.lo):
+                    pinned.append(f"{inst.name} at {inst.location}: {p.name} = {value:.4g} on its limit {limit:g}")
+    return pinned
 
 
 def simplest(inst: EffectInstance, sd: dict[str, float]) -> EffectInstance:

@@ -13,7 +13,7 @@ import numpy as np
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.ambiguity import alternatives
-from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR
+from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR, at_limits
 from fingerexo_cli.workflows.diagnose.where import Located, simulate, where
 
 
@@ -52,7 +52,8 @@ PARTS = ("start", "middle", "end")
 
 def verdict_of(report: dict) -> dict:
     """``explained``: every output channel's gap after the augmentation is within EXPLAINED_FACTOR x the
-    sensor-noise floor (``noise_sd_rad``), and effects were named, each told from its runner-up;
+    sensor-noise floor (``noise_sd_rad``), and effects were named, each told from its runner-up and none
+    with a fitted parameter on a limit of its range (:func:`.selection.at_limits`: then ``partial``);
     ``ambiguous``: the same, but some named effect was not told from its runner-up (the alternatives and
     the trial that would separate them: :mod:`.ambiguity`); ``none``: the nominal model is already within
     it (nothing to explain); ``partial``: some channel stays above it, whether or not an effect was
@@ -60,6 +61,13 @@ def verdict_of(report: dict) -> dict:
     and of the angle range) and says that no effect of the library closes the gap."""
     floor = EXPLAINED_FACTOR * report["noise_sd_rad"]
     above = {j: gap for j, gap in report["gap_per_channel_after"].items() if gap > floor}
+    pinned = at_limits([EffectInstance(e["name"], e["location"], e.get("parameters", {})) for e in report["effect"]])
+    if not above and pinned:
+        return {"verdict": "partial", "explained_factor": EXPLAINED_FACTOR, "unexplained": [], "at_limits": pinned,
+                "verdict_reason": (f"every channel's gap is within {EXPLAINED_FACTOR:g} x the noise floor "
+                                   f"({np.rad2deg(floor):.3f} deg), but {'; '.join(pinned)}: the fit asks for more "
+                                   "than the library's form allows, so what the data show is not this effect "
+                                   "as the library has it")}
     if not above and report["effect"] and not report.get("distinguishable", True):
         rivals = alternatives(report.get("steps", []))
         told = "; ".join(f"{r['named']} from {r['alternative']} ({r['z_behind']:.1f} noise SDs behind): "

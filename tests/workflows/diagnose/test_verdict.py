@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from fingerexo_cli.io.measured import write_measured
+from fingerexo_cli.model.effects import EffectInstance
 from fingerexo_cli.workflows.diagnose.run import EXPLAINED_FACTOR, run_diagnose, verdict_of
+from fingerexo_cli.workflows.diagnose.selection import at_limits
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from tests.workflows.diagnose.test_identify_independent import EXO, edited_rig, rig_text
 
@@ -97,3 +99,24 @@ def test_what_tells_two_effects_apart_follows_what_their_forces_depend_on():
     assert "another speed" in same_place and "speed" in same_place and "angle" in same_place
     apart = to_tell_apart({"name": "joint_damping", "location": "pip"}, {"name": "joint_damping", "location": "dip"})
     assert "moves pip while dip is still" in apart
+
+
+def test_a_named_effect_whose_fit_sits_on_a_limit_of_its_range_is_partial_not_explained():
+    """A 50 ms tension delay on the default patient, 1 deg noise (block (d)), was closed by two power-law
+    dampings, each at the library's largest exponent (1.5): the fit asked for more than the form allows.
+    Within the noise floor, such a fit is partial, and says which parameter sits where; a limit at a
+    neutral value (an effect off, a nested form at its base) is not counted."""
+    edge = EXPLAINED_FACTOR * NOISE
+    pinned = [{"name": "joint_damping", "location": "dip", "parameters": {"c_Nms": 4.4e-4, "exponent": 1.4999999}}]
+    out = verdict_of(_report({"mcp": 0.5 * edge, "dip": 0.5 * edge}, pinned))
+    assert out["verdict"] == "partial" and out["at_limits"] == ["joint_damping at dip: exponent = 1.5 on its limit 1.5"]
+    assert "asks for more than the library's form allows" in out["verdict_reason"]
+    inside = [{"name": "joint_damping", "location": "dip", "parameters": {"c_Nms": 4.4e-4, "exponent": 1.3}}]
+    assert verdict_of(_report({"mcp": 0.5 * edge}, inside))["verdict"] == "explained"
+    assert at_limits([EffectInstance("joint_damping", "mcp", {"c_Nms": 0.0, "exponent": 0.3})]) == [
+        "joint_damping at mcp: exponent = 0.3 on its limit 0.3"]
+    assert at_limits([EffectInstance("coulomb_friction_stribeck", "dip", {"f_Nm": 1e-3, "ratio": 1.0,
+                                                                          "v_s_rad_s": 0.3})]) == []
+    assert at_limits([EffectInstance("nonlinear_passive_stiffness", "mcp", {"k_ext_Nm": 0.01, "k_flex_Nm": 0.0,
+                                                                            "width_rad": 1.0})]) == [
+        "nonlinear_passive_stiffness at mcp: width_rad = 1 on its limit 1"]
