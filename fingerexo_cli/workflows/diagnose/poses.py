@@ -19,8 +19,11 @@ is planned on the model first (:func:`stable_lattice`):
   the finger moves between waypoints in a smooth (raised-cosine) transition of MOVE_S[0]..MOVE_S[1] s and
   rests at each for HOLD_S[0]..HOLD_S[1] s (speed reversals at several speeds, and rests where a dry
   friction sticks);
-* the tensions are the holding tensions along the path, sample by sample (quasi-static: the moves are
-  slower than the finger's ~4 Hz mode), and the trial starts at rest at the first waypoint.
+* the tensions are those that move the relaxed finger along the path, sample by sample, by inverse
+  dynamics (:func:`holding` with the path's velocity and acceleration); the path is drawn again while the
+  nominal finger's replay of them leaves it by more than TRACK_TOLERANCE_DEG; the trial starts at rest at
+  the first waypoint. Tension rate then follows joint velocity closely (the moves are slower than the
+  finger's ~4 Hz mode), so a delay of the tension reads much like a damping on these inputs.
 
 The plan reads only the nominal model, not the hidden effects (the experimenter does not know them).
 """
