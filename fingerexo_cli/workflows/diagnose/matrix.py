@@ -172,8 +172,9 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
     """Synthesize fitting and held-out trials with ``hidden`` effects (and white, low-passed, AR(1) or
     drifting noise; multisine or staircase inputs; started at rest after ``settle_s``), diagnose, and score the result.
     ``truth_model``: the trials come from it (an MJCF edit the library has no effect for), the diagnosis
-    works on ``model`` (and a ``poses`` input is planned on it, as an experimenter plans on the model they have). ``noise_seeds``: the fitting trials' noise drawn apart from their inputs (one per
-    seed; equal ``seeds`` then repeat one input, as a rig repeats a motion)."""
+    works on ``model`` (and a ``poses`` input is planned on it, as an experimenter plans on the model they
+    have). ``noise_seeds``: the fitting trials' noise drawn apart from their inputs (one per seed; equal
+    ``seeds`` then repeat one input, as a rig repeats a motion)."""
     noise = dict(noise_deg=noise_deg, noise_cutoff_hz=noise_cutoff_hz, drift_deg=drift_deg, input_delay_s=input_delay_s,
                  input_design=input_design, settle_s=settle_s, noise_ar1_rho=noise_ar1_rho)
     source = model if truth_model is None else truth_model
