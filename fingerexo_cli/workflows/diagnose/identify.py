@@ -8,6 +8,9 @@ three together, then augment (:mod:`fingerexo_cli.model.augment`) and verify (:m
 2. Refinement by re-simulation (:func:`.fit.refine`).
 3. Ranking and naming (:mod:`.selection`): by the error on held-out trials (without any, by BIC); an
    effect is named only if it lowers the held-out error significantly, in the form the data choose.
+   Where the held-out trials show no gap above the noise floor but the fitting trials do
+   (:func:`.selection.heldout_unexercised`: their inputs do not exercise what the fitting trials show),
+   the diagnosis is judged on the fitting trials, by BIC, as without held-out trials.
 4. Greedy second step: the inverse-dynamics residual less the named effect's force is screened again,
    and another effect is added while held-out error still improves significantly (skipped when what
    is left of the mean squared error above the noise, mse - sigma^2, is below MIN_GAIN of it). Every
@@ -45,7 +48,8 @@ from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
 from fingerexo_cli.workflows.diagnose.noise import from_repeats as noise_from_repeats
 from fingerexo_cli.workflows.diagnose.screen import ScreenContext, ScreenResult, context_from_trials, screen
 from fingerexo_cli.workflows.diagnose.selection import (
-    EXPLAINED_FACTOR, Z_DISTINCT, at_noise_floor, explained, paired_z, select_form, significant, simplest)
+    EXPLAINED_FACTOR, Z_DISTINCT, at_noise_floor, explained, heldout_unexercised, paired_z, select_form, significant,
+    simplest)
 from fingerexo_cli.workflows.diagnose.transmission import TRANSMISSION_EFFECTS
 from fingerexo_cli.workflows.diagnose.where import shared_outputs
 
@@ -74,6 +78,9 @@ class Diagnosis:
     noise_sd_rad: float
     noise: dict = field(default_factory=dict)
     forms: list[dict] = field(default_factory=list)     # model selection between forms of a named effect
+    heldout_unexercised: bool = False   # judged on the fitting trials: the held-out ones show no gap they do
+    judged_rms_before: dict[str, float] = field(default_factory=dict)   # per channel, on the judged trials, rad
+    judged_rms_after: dict[str, float] = field(default_factory=dict)
 
 
 def _tau_of(ctx: ScreenContext, inst: EffectInstance) -> np.ndarray:
@@ -106,12 +113,16 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     # where a load cell measures the finger-side tension, the transmission is not an angle effect
     load_cells = {e for e in exotendons if all(e in t.finger_tension_N for t in fit_trials + heldout_trials)}
     judged = heldout_trials if use_heldout else fit_trials
-    noise = estimate_noise(nominal_held if use_heldout else residuals(model, exotendons, base, fit_trials, outputs),
+    nominal_fit_full, fit_rms = residuals_and_rms(model, exotendons, base, fit_trials, outputs)
+    noise = estimate_noise(nominal_held if use_heldout else nominal_fit_full,
                            len(judged[0].time_s), 1.0 / float(np.median(np.diff(judged[0].time_s))))
     repeated = noise_from_repeats(fit_trials + heldout_trials, outputs)
     if repeated is not None:          # trials that repeat one input: the noise's size from their differences
         noise = noise.with_repeats(*repeated)
     sigma = noise.sd
+    unexercised = use_heldout and heldout_unexercised(fit_rms, nominal_rms, sigma)
+    if unexercised:         # judged on the fitting trials, as without held-out ones (the noise: the held-out's)
+        heldout_trials, use_heldout, nominal_held, nominal_rms = [], False, None, {}
     nominal = Candidate([], {}, float(nominal_r @ nominal_r), len(nominal_r), 0, nominal_held, nominal_rms)
     setting = Setting(model=model, exotendons=exotendons, base=base, ctx=ctx, residual=known_residual,
                       fit_trials=fit_trials, heldout_trials=heldout_trials, outputs=outputs, use_heldout=use_heldout,
@@ -143,12 +154,16 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
     finally:
         pool.close() if finished else pool.kill()
     chosen = path.chosen
+    after_rms = (path.current.heldout_rms if use_heldout
+                 else residuals_and_rms(model, exotendons, base + chosen, fit_trials, outputs)[1])
     return Diagnosis(outputs=outputs, effects=chosen, sd=path.chosen_sd, nominal=nominal, final=path.current,
                      candidates=path.table, runner_up=path.runner_up, distinguishable=path.distinguishable,
                      steps=path.steps, timing_s={"screen": t_screen, "total": time.perf_counter() - t_start},
                      noise_sd_rad=sigma, noise=noise.as_dict(),
                      forms=[f for f in path.forms
-                            if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)])
+                            if any(f["location"] == e.location and f["chosen"] == e.name for e in chosen)],
+                     heldout_unexercised=unexercised, judged_rms_before=nominal_rms if use_heldout else fit_rms,
+                     judged_rms_after=after_rms)
 
 
 @dataclass(kw_only=True)

@@ -212,13 +212,14 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
 
 def verdict(d) -> str:
     """The report's verdict (:func:`fingerexo_cli.workflows.diagnose.run.verdict_of`) from a diagnosis: explained
-    when every channel's held-out error after the named effects is within EXPLAINED_FACTOR noise SDs and
+    when every channel's error on the judged trials (held-out ones, or the fitting ones where the held-out
+    trials do not exercise the gap) after the named effects is within EXPLAINED_FACTOR noise SDs and
     each named effect was told from its runner-up (ambiguous where one was not) and none sits on a limit
     of its range, none when the nominal model already is, partial otherwise."""
     floor = EXPLAINED_FACTOR * d.noise_sd_rad
-    if max(d.nominal.heldout_rms.values()) <= floor:
+    if max(d.judged_rms_before.values()) <= floor:
         return "none"
-    if not (d.effects and max(d.final.heldout_rms.values()) <= floor) or at_limits(d.effects):
+    if not (d.effects and max(d.judged_rms_after.values()) <= floor) or at_limits(d.effects):
         return "partial"
     return "explained" if d.distinguishable else "ambiguous"
 

@@ -33,7 +33,7 @@ from fingerexo_cli.workflows.diagnose.identify import Diagnosis, diagnose
 from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR
 from fingerexo_cli.workflows.diagnose.transmission import fit_transmission
 from fingerexo_cli.workflows.diagnose.verify import Verified, verdict_of, verify
-from fingerexo_cli.workflows.diagnose.where import Located, locate, shared_outputs
+from fingerexo_cli.workflows.diagnose.where import UNEXERCISED, Located, locate, shared_outputs
 
 __all__ = ["EXPLAINED_FACTOR", "exotendons_of", "run_diagnose", "verdict_of"]
 
@@ -107,6 +107,8 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
         _, known = listed_effects(model)          # a model augmented before: its listed effects are part of it
         located: Located = locate(model, exotendons, known, fit, held, shared_outputs(fit + held))
         d: Diagnosis = diagnose(model, exotendons, fit, held, workers=workers, progress=progress, base=known)
+        if d.heldout_unexercised:             # the diagnosis was judged on the fitting trials: so is the verdict
+            located = locate(model, exotendons, known, fit, [], located.outputs, judged_on=UNEXERCISED)
         xml_path, yaml_path = write_augmented(model_path, model, exotendons, d.effects, out_dir)
         checked: Verified = verify(model, exotendons, known, d.effects, located)
         report = {

@@ -167,6 +167,15 @@ def at_noise_floor(c: Candidate, use_heldout: bool, sigma: float) -> bool:
     return bool(mse - sigma**2 < MIN_GAIN * mse)
 
 
+def heldout_unexercised(fit_rms: dict[str, float], heldout_rms: dict[str, float], sigma: float) -> bool:
+    """The held-out trials cannot judge: each of their channels is within EXPLAINED_FACTOR x the noise floor
+    ``sigma`` while some channel of the fitting trials is above it (the held-out inputs do not exercise
+    what the fitting trials show, e.g. a muscle's passive force on a path that keeps it slack). Judging
+    on them would call a gap the fitting trials show ``none``."""
+    floor = EXPLAINED_FACTOR * sigma
+    return bool(heldout_rms and max(heldout_rms.values()) <= floor and max(fit_rms.values()) > floor)
+
+
 def significant(before: Candidate, after: Candidate, use_heldout: bool, noise: NoiseModel) -> bool:
     if use_heldout:
         gain = 1.0 - after.heldout_mse / before.heldout_mse

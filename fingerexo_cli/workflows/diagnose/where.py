@@ -97,10 +97,16 @@ class Located:
     where: dict
 
 
+UNEXERCISED = ("fitting trials (the held-out trials show no gap above the noise floor where these do: "
+               "their inputs do not exercise it)")
+
+
 def locate(model: mujoco.MjModel, exotendons: list[str], known: list[EffectInstance], fit: list[MeasuredTrial],
-           held: list[MeasuredTrial], outputs: list[str]) -> Located:
-    """Where the model (with its ``known`` effects) and the judged trials disagree (:func:`.where.where`)."""
+           held: list[MeasuredTrial], outputs: list[str], judged_on: str | None = None) -> Located:
+    """Where the model (with its ``known`` effects) and the judged trials (``held``, or ``fit`` where none
+    is given) disagree (:func:`.where.where`); ``judged_on``: why, where the caller says."""
     judged = held or fit
     nominal = simulate(model, exotendons, known, judged, outputs)
-    return Located(judged=judged, judged_on="held-out trials" if held else "fitting trials (no --holdout given)",
+    return Located(judged=judged, judged_on=judged_on or ("held-out trials" if held else
+                                                          "fitting trials (no --holdout given)"),
                    outputs=outputs, nominal=nominal, where=where(judged, nominal, outputs))
