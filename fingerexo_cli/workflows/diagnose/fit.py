@@ -3,7 +3,9 @@ several effects' together (:func:`refine_jointly`), scored on the held-out trial
 the fitting trials, BIC = N ln(SSE/N) + k ln N).
 
 Refinement: the candidate's parameters (in units of their typical magnitude) by scipy's bounded
-``least_squares`` on measured - simulated angles of the fitting trials. Parameter uncertainty: the
+``least_squares`` on measured - simulated angles of the fitting trials, from the screening's estimate
+or, for an effect of one parameter, from the best of that estimate and SCAN_POINTS values across the
+parameter's range (:func:`scan_start`). Parameter uncertainty: the
 Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, inflated by N/N_eff for the residuals'
 autocorrelation.
 """
@@ -19,6 +21,7 @@ from fingerexo_cli.model.effects import LIBRARY, EffectInstance
 from fingerexo_cli.workflows.diagnose.evaluate import Evaluator
 
 JOINT_REFIT_NFEV = 15        # the joint refit of the named effects starts near its optimum
+SCAN_POINTS = 6              # a one-parameter effect's starts across its range, beside the screening's
 
 
 @dataclass
@@ -54,11 +57,32 @@ def effective_n(r: np.ndarray) -> float:
     return len(x) * (1 - rho) / (1 + rho)
 
 
+def scan_start(ev: Evaluator, base: list[EffectInstance], start: EffectInstance) -> EffectInstance:
+    """The start of a one-parameter effect's fit: of the screening's value and SCAN_POINTS values spread
+    evenly inside the parameter's range (lo + (i + 1/2) (hi - lo) / SCAN_POINTS), the one whose fitting
+    residual is smallest (the screening's value where it ties). The re-simulated residual need not be
+    convex in the parameter: an open-loop replay of a finger that constant tensions do not hold still
+    lands on another posture island when the parameter is far off (a tendon friction of 0.1 instead of
+    0.3 leaves a fitting trial ~28 deg off, flat from 0 to 0.1), where a local fit from the screening's
+    linearised estimate stays. Effects of several parameters start from the screening's values."""
+    params = LIBRARY[start.name].params
+    if len(params) != 1:
+        return start
+    q = params[0]
+    values = [start.parameters.get(q.name, q.typical)] + [q.lo + (i + 0.5) * (q.hi - q.lo) / SCAN_POINTS
+                                                           for i in range(SCAN_POINTS)]
+    starts = [EffectInstance(start.name, start.location, start.parameters | {q.name: float(v)}) for v in values]
+    sse = [float(r @ r) for r in ev.fit([base + [s] for s in starts])]
+    return starts[int(np.argmin(sse))]
+
+
 def refine(model, exotendons, base: list[EffectInstance], start: EffectInstance, fit_trials, heldout_trials,
            outputs, max_nfev: int = 30, evaluator: Evaluator | None = None) -> Candidate:
-    """Fit ``start``'s parameters (all of them, shape included) by re-simulation, ``base`` fixed."""
-    candidate, _ = refine_jointly(model, exotendons, base, [start], fit_trials, heldout_trials, outputs, max_nfev,
-                                  evaluator)
+    """Fit ``start``'s parameters (all of them, shape included) by re-simulation, ``base`` fixed, from
+    :func:`scan_start`'s value for an effect of one parameter."""
+    ev = evaluator or Evaluator(model, exotendons, fit_trials, heldout_trials or [], outputs)
+    candidate, _ = refine_jointly(model, exotendons, base, [scan_start(ev, base, start)], fit_trials, heldout_trials,
+                                  outputs, max_nfev, ev)
     return candidate
 
 
