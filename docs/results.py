@@ -130,11 +130,6 @@ JOBS: dict[str, Job] = {
         "the discrepancy workflow's base matrix on the default patient, its pose-path inputs (about 20 min)",
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
-    "diagnose_default_full": Job(
-        "the base matrix on the default patient at both magnitudes and both noise levels, 10 clean seeds, "
-        "two effects at once",
-        [f"{PY} benchmarks/bench_diagnose.py --model models/finger_exo.xml "
-         f"--out {SCRATCH}/bench_diagnose_default_full.json"]),
     "diagnose_pairs": Job(
         "block (b) on the default patient: every pair of the library's screened effects at two locations",
         [f"{PY} benchmarks/bench_diagnose.py --blocks b --model models/finger_exo.xml "
