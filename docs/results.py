@@ -131,8 +131,8 @@ JOBS: dict[str, Job] = {
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
     "diagnose_pairs": Job(
-        "block (b) on the default patient: every pair of the library's screened effects at two locations",
-        [f"{PY} benchmarks/bench_diagnose.py --blocks b --model models/finger_exo.xml "
+        "block (b) on the default patient: the first 20 pairs of the library's screened effects at two locations",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks b --pairs 20 --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_pairs.json"]),
     "diagnose_clean": Job(
         "block (f): clean data on the default patient, noise of four colours, one trial per input (about 4 min)",
