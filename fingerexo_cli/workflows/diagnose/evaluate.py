@@ -23,11 +23,20 @@ from fingerexo_cli.model.effects import EffectInstance, make_plan
 from fingerexo_cli.workflows.diagnose.replay import replay_measured
 
 FIT_STRIDE = 4               # every 4th sample of a 100 Hz trial enters the fit
+FIT_SEGMENT_S = 0.5          # the fit's replay restarts from the measured state this often (multiple shooting)
 
 
-def residuals(model, exotendons, effects, trials, outputs, stride=1) -> np.ndarray:
-    """measured - simulated for every trial, channel and (strided) sample, concatenated."""
-    return _replayed(model, exotendons, effects, trials, outputs, stride)[0]
+def residuals(model, exotendons, effects, trials, outputs, stride=1, segment_s=None) -> np.ndarray:
+    """measured - simulated for every trial, channel and (strided) sample, concatenated; ``segment_s``:
+    the replay restarted from the measured state this often (:func:`.replay.replay_measured`)."""
+    return _replayed(model, exotendons, effects, trials, outputs, stride, segment_s)[0]
+
+
+def fitting_residuals(model, exotendons, effects, trials, outputs) -> np.ndarray:
+    """The residuals a fit minimises: every FIT_STRIDE-th sample of replays restarted from the measured
+    state every FIT_SEGMENT_S (multiple shooting: smooth in the parameters where one replay of a whole
+    trial is not); held-out trials and verdicts are judged on whole replays."""
+    return residuals(model, exotendons, effects, trials, outputs, FIT_STRIDE, FIT_SEGMENT_S)
 
 
 def residuals_and_rms(model, exotendons, effects, trials, outputs) -> tuple[np.ndarray, dict[str, float]]:
@@ -35,11 +44,11 @@ def residuals_and_rms(model, exotendons, effects, trials, outputs) -> tuple[np.n
     return _replayed(model, exotendons, effects, trials, outputs, 1)
 
 
-def _replayed(model, exotendons, effects, trials, outputs, stride) -> tuple[np.ndarray, dict[str, float]]:
+def _replayed(model, exotendons, effects, trials, outputs, stride, segment_s=None) -> tuple[np.ndarray, dict[str, float]]:
     plan = make_plan(model, exotendons, effects)
     parts, squares = [], {j: [] for j in outputs}
     for trial in trials:
-        sim = replay_measured(plan, trial, exotendons, outputs)
+        sim = replay_measured(plan, trial, exotendons, outputs, segment_s)
         for j in outputs:
             diff = trial.angle_rad[j] - sim.angle_rad[j]
             parts.append(diff[::stride])
@@ -66,7 +75,7 @@ def _evaluate(context: tuple, effects: list[EffectInstance], heldout: bool):
     model, exotendons, fit_trials, heldout_trials, outputs = context
     if heldout:
         return residuals_and_rms(model, exotendons, effects, heldout_trials, outputs)
-    return residuals(model, exotendons, effects, fit_trials, outputs, FIT_STRIDE)
+    return fitting_residuals(model, exotendons, effects, fit_trials, outputs)
 
 
 class Evaluator:

@@ -41,7 +41,8 @@ import numpy as np
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.effects import LIBRARY, EffectInstance, family_of, forms_of
-from fingerexo_cli.workflows.diagnose.evaluate import FIT_STRIDE, Evaluator, residuals, residuals_and_rms
+from fingerexo_cli.workflows.diagnose.evaluate import (
+    FIT_STRIDE, Evaluator, fitting_residuals, residuals, residuals_and_rms)
 from fingerexo_cli.workflows.diagnose.fit import JOINT_REFIT_NFEV, Candidate, refine, refine_jointly, score
 from fingerexo_cli.workflows.diagnose.noise import NoiseModel
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
@@ -107,7 +108,7 @@ def diagnose(model: mujoco.MjModel, exotendons: list[str], fit_trials: list[Meas
         known_residual = known_residual - _tau_of(ctx, inst)
     t_screen = time.perf_counter() - t_start
 
-    nominal_r = residuals(model, exotendons, base, fit_trials, outputs, FIT_STRIDE)
+    nominal_r = fitting_residuals(model, exotendons, base, fit_trials, outputs)
     nominal_held, nominal_rms = (residuals_and_rms(model, exotendons, base, heldout_trials, outputs) if use_heldout
                                  else (None, {}))
     # where a load cell measures the finger-side tension, the transmission is not an angle effect

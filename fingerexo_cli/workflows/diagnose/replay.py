@@ -11,6 +11,16 @@ out whole in C (``mujoco.rollout``), the others step by step.
 Effects (:mod:`fingerexo_cli.model.effects`) enter through a :class:`Plan`: its model (edited
 copy), per-step joint moments and damping, the exotendon force transmitted (slack, friction) and the
 sensors' offsets. Per 1 ms physics step: ~10 us rolled out, ~15 us stepped from Python.
+
+Multiple shooting (``segment_s``, the fit's objective): the replay is restarted every ``segment_s``
+from the measured state, so that each segment predicts ``segment_s`` ahead of a state the finger had.
+The restart sets every measured joint's angle and speed from the trial's angles smoothed by a
+Savitzky-Golay filter (RESTART_WINDOW_S, cubic; the speed its derivative), the unmeasured state
+(activations, unmeasured joints) carried on. A finger that constant cable tensions do not hold still
+is unstable open loop: over a whole trial a small change of a parameter can carry the replay onto
+another posture, so that the residual of one long replay jumps as the parameter moves; short segments
+keep the residual a smooth function of it (Bock and Plitt, 1984, multiple shooting for parameter
+estimation).
 """
 
 from __future__ import annotations
@@ -22,10 +32,13 @@ from dataclasses import astuple, dataclass
 import mujoco
 import numpy as np
 from mujoco import rollout
+from scipy.signal import savgol_filter
 
 from fingerexo_cli.model.effects import MIN_SPEED_RAD_S, CableLosses, Plan, lost_to_slack_N
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.model.index import named
+
+RESTART_WINDOW_S = 0.15      # the smoothing of the measured angles a segment starts from
 
 
 @dataclass
@@ -85,14 +98,16 @@ def tensions_as_inputs(model: mujoco.MjModel, actuators: list[int]):
 
 
 def replay_measured(model: mujoco.MjModel | Plan, trial: MeasuredTrial, exotendons: list[str],
-           outputs: list[str] | None = None) -> Replay:
-    """Simulate ``model`` (a nominal MjModel or a :class:`Plan` of effects on one) under ``trial``'s inputs."""
+           outputs: list[str] | None = None, segment_s: float | None = None) -> Replay:
+    """Simulate ``model`` (a nominal MjModel or a :class:`Plan` of effects on one) under ``trial``'s inputs;
+    ``segment_s``: restarted from the measured state every ``segment_s`` (multiple shooting), one replay
+    of the whole trial from its first sample where None."""
     plan = model if isinstance(model, Plan) else Plan(model=model, exotendons=list(exotendons))
     m = plan.model
     names = set(named(m).actuator_names)
     cables = [named(m).actuator(e) for e in dict.fromkeys(list(exotendons) + list(trial.tension_N)) if e in names]
     with cables_as_measured(m, exotendons), tensions_as_inputs(m, cables), _restored_per_step_values(m):
-        return _replay(plan, trial, exotendons, outputs)
+        return _replay(plan, trial, exotendons, outputs, segment_s)
 
 
 @contextlib.contextmanager
@@ -108,7 +123,33 @@ def _restored_per_step_values(m: mujoco.MjModel):
         m.dof_frictionloss[:] = dof_friction
 
 
-def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: list[str] | None) -> Replay:
+def restarts(plan: Plan, trial: MeasuredTrial, sim_t: np.ndarray, segment_s: float | None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where and to what the replay restarts: the physics steps (every ``segment_s`` after the first
+    sample), the measured joints' qpos and dof addresses, and their angles (rad) and speeds (rad/s) at
+    those steps, from the measured angles smoothed (:data:`RESTART_WINDOW_S`) and mapped through the
+    plan's sensors."""
+    m = plan.model
+    joints = [j for j in trial.angle_rad if j in set(named(m).joint_names)]
+    qadr = np.array([named(m).qpos(j) for j in joints], dtype=int)
+    dofs = np.array([named(m).dof(j) for j in joints], dtype=int)
+    dt_sample = float(np.median(np.diff(trial.time_s)))
+    if not segment_s or segment_s >= trial.time_s[-1] - trial.time_s[0] or not joints:
+        return np.zeros(0, dtype=int), qadr, dofs, np.zeros((0, len(joints))), np.zeros((0, len(joints)))
+    samples = np.arange(int(round(segment_s / dt_sample)), len(trial.time_s), max(int(round(segment_s / dt_sample)), 1))
+    steps = np.searchsorted(sim_t, trial.time_s[samples] - 1e-9)
+    window = max(int(round(RESTART_WINDOW_S / dt_sample)) | 1, 5)
+    angle = np.empty((len(samples), len(joints)))
+    speed = np.empty_like(angle)
+    for i, j in enumerate(joints):
+        q = plan.sensors.from_sensor(j, trial.angle_rad[j])
+        angle[:, i] = savgol_filter(q, window, 3)[samples]
+        speed[:, i] = savgol_filter(q, window, 3, deriv=1, delta=dt_sample)[samples]
+    return steps, qadr, dofs, angle, speed
+
+
+def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: list[str] | None,
+            segment_s: float | None = None) -> Replay:
     m = plan.model
     data = mujoco.MjData(m)
     joints = outputs or named(m).joint_names
@@ -148,11 +189,12 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
 
     qadr = np.array([named(m).qpos(j) for j in joints], dtype=int)
     dofs = np.array([named(m).dof(j) for j in joints], dtype=int)
+    restart = restarts(plan, trial, sim_t, segment_s)
     if plan.per_step:
         sim_q, sim_v, sim_delivered = _stepped(plan, data, ctrl, tension, qadr, dofs, tendon, friction_tendons,
-                                               friction_cols, rub)
+                                               friction_cols, rub, restart)
     else:
-        sim_q, sim_v = _rolled_out(m, data, ctrl, qadr, dofs)
+        sim_q, sim_v = _rolled_out(m, data, ctrl, qadr, dofs, restart)
         sim_delivered = tension
     angles, velocities = {}, {}
     finite = np.all(np.isfinite(sim_q))
@@ -165,15 +207,27 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
 
 
 def _rolled_out(m: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray, qadr: np.ndarray,
-                dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Angles and speeds at the start of every step, the whole trial in one ``mujoco.rollout`` call."""
+                dofs: np.ndarray, restart=None) -> tuple[np.ndarray, np.ndarray]:
+    """Angles and speeds at the start of every step, each segment between restarts (:func:`restarts`;
+    none: the whole trial) in one ``mujoco.rollout`` call."""
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.zeros(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, data, state0, spec)
-    states, _ = rollout.rollout(m, data, state0[None], ctrl[None, :-1])
-    states = np.vstack([state0[None], states[0]])
+    state = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, data, state, spec)
     q_at = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
     v_at = q_at + m.nq
+    steps, r_qadr, r_dofs, angle, speed = restart if restart is not None else (np.zeros(0, dtype=int),) + (None,) * 4
+    bounds = [0, *steps.tolist(), len(ctrl) - 1]
+    parts = [state[None].copy()]
+    for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        if i > 0:
+            state = parts[-1][-1].copy()
+            state[q_at + r_qadr] = angle[i - 1]
+            state[v_at + r_dofs] = speed[i - 1]
+            parts[-1] = np.vstack([parts[-1][:-1], state[None]])
+        if b > a:
+            states, _ = rollout.rollout(m, data, state[None], ctrl[None, a:b])
+            parts.append(states[0])
+    states = np.vstack(parts)
     return states[:, q_at + qadr], states[:, v_at + dofs]
 
 
@@ -190,7 +244,7 @@ def _scalar_passive_terms(plan: Plan) -> tuple[list[tuple], list[tuple]] | None:
 
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
              dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
-             rub: CableLosses) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             rub: CableLosses, restart=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The replay step by step, for the plans whose effects act on the state each step. Passive moments of
     the angles are set before the step (the acceleration stage reads them); a friction level (Stribeck,
     tendon), from the step's velocities after it, for the constraints the next step makes (its
@@ -198,9 +252,11 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
     state's speeds between the velocity stage (whose passive force reads the last step's value) and the
     integration, splits the step (``mj_step1``, set, ``mj_step2``). The loop does per step only what
     changes (the numbers of :meth:`Plan.add_passive_moments` and :meth:`CableLosses.friction_N`, in fewer
-    calls)."""
+    calls). ``restart``: :func:`restarts`' steps and states, set before those steps."""
     m = plan.model
     n_steps = len(ctrl)
+    steps, r_qadr, r_dofs, r_angle, r_speed = restart if restart is not None else (np.zeros(0, dtype=int),) + (None,) * 4
+    restart_at = {int(k): i for i, k in enumerate(steps)}
     pd_dof, pd_base, pd_c, pd_exponent = plan.power_damping_arrays()
     pd_n = pd_exponent - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
@@ -219,6 +275,9 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
     qpos, qvel, applied, data_ctrl = data.qpos, data.qvel, data.qfrc_applied, data.ctrl
     friction_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     for k in range(n_steps):
+        if k in restart_at:
+            qpos[r_qadr] = r_angle[restart_at[k]]
+            qvel[r_dofs] = r_speed[restart_at[k]]
         qpos_at[k] = qpos
         qvel_at[k] = qvel
         if split:

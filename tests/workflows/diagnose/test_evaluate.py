@@ -5,7 +5,7 @@ import pytest
 
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.model.effects import EffectInstance
-from fingerexo_cli.workflows.diagnose.evaluate import Evaluator, residuals, residuals_and_rms
+from fingerexo_cli.workflows.diagnose.evaluate import Evaluator, fitting_residuals, residuals_and_rms
 from fingerexo_cli.workflows.diagnose.fit import refine, refine_jointly
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 from fingerexo_cli.workflows.diagnose.matrix import rig_model
@@ -39,7 +39,8 @@ def test_a_joint_fit_is_the_same_with_its_evaluations_in_a_pool(trials):
     assert pooled.sse_fit == serial.sse_fit and pooled_sd == serial_sd
     np.testing.assert_array_equal(pooled.heldout_r, serial.heldout_r)
     assert pooled.heldout_rms == serial.heldout_rms
-    assert pooled.sse_fit < residuals(model, EXO, starts, fit, OUTPUTS, 4) @ residuals(model, EXO, starts, fit, OUTPUTS, 4)
+    start_r = fitting_residuals(model, EXO, starts, fit, OUTPUTS)
+    assert pooled.sse_fit < start_r @ start_r
 
 
 def test_fits_mapped_in_threads_come_back_in_job_order(trials):

@@ -16,6 +16,7 @@ import pytest
 from fingerexo_cli.model.effects import LIBRARY, CableLosses, EffectInstance, family_of, forms_of, make_plan
 from fingerexo_cli.batch.executors import JobPool
 from fingerexo_cli.workflows.diagnose import identify, selection
+from fingerexo_cli.workflows.diagnose.evaluate import fitting_residuals
 from fingerexo_cli.workflows.diagnose.identify import diagnose
 from fingerexo_cli.workflows.diagnose.noise import estimate as estimate_noise
 from fingerexo_cli.workflows.diagnose.screen import context_from_trials
@@ -115,7 +116,7 @@ def _named_path(model, hidden, named, noise_deg=0.2, duration_s=DURATION_S):
     st = identify.Setting(model=model, exotendons=EXO, base=[], ctx=ctx, residual=ctx.residual, fit_trials=fit,
                           heldout_trials=held, outputs=outputs, use_heldout=True, noise=noise, load_cells=set(),
                           effects=None, n_refine=4)
-    r_fit = identify.residuals(model, EXO, named, fit, outputs, identify.FIT_STRIDE)
+    r_fit = fitting_residuals(model, EXO, named, fit, outputs)
     current = identify.Candidate(list(named), {}, float(r_fit @ r_fit), len(r_fit), 0,
                                  *identify.residuals_and_rms(model, EXO, named, held, outputs))
     left = ctx.residual - sum(LIBRARY[e.name].tau(ctx, e.location, LIBRARY[e.name].defaults() | e.parameters)

@@ -50,3 +50,34 @@ def test_tendon_friction_follows_the_capstan_equation_in_both_directions(model, 
         assert reel_in == pytest.approx(2.0 * (1 - np.exp(-0.4)))
         assert draw_out == pytest.approx(2.0 * (np.exp(0.4) - 1))
     assert plan.cables.friction_N(tension, np.array([0.01, 0.01, 0.01]))[[0, 2]].tolist() == [0.0, 0.0]
+
+
+def test_a_replay_restarted_from_the_measured_state_agrees_stepped_and_rolled_out_and_restarts_on_the_data():
+    """Multiple shooting (``segment_s``): the rolled-out path (one ``mujoco.rollout`` per segment) and the
+    stepped one (a cubic term of zero stiffness makes the plan per-step, adding nothing) give the same
+    angles; on noise-free data with a tendon friction the nominal model lacks, the whole replay is
+    degrees off at the restart times while the restarted one sits on the data there; a longer segment than the trial is the replay of the whole trial."""
+    from pathlib import Path
+
+    import mujoco
+
+    from fingerexo_cli.workflows.diagnose.run import exotendons_of
+
+    root = Path(__file__).resolve().parents[3]
+    model = mujoco.MjModel.from_xml_path(str(root / "models" / "finger_exo.xml"))
+    exo = exotendons_of(model)
+    trial = synthesize(model, exo, 4.0, seed=12, noise_deg=0.0, input_design="poses", settle_s=1.0,
+                       effects=[EffectInstance("tendon_friction", "TFP", {"mu": 0.3})])
+    zero_cubic = EffectInstance("nonlinear_passive_stiffness_cubic", "mcp", {"k3_Nm_per_rad3": 0.0})
+    rolled = replay_measured(model, trial, exo, segment_s=0.5)
+    stepped = replay_measured(make_plan(model, exo, [zero_cubic]), trial, exo, segment_s=0.5)
+    whole = replay_measured(model, trial, exo)
+    longer = replay_measured(model, trial, exo, segment_s=10.0)
+    restart_samples = np.arange(50, len(trial.time_s), 50)
+    for joint, measured in trial.angle_rad.items():
+        np.testing.assert_allclose(rolled.angle_rad[joint], stepped.angle_rad[joint], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(longer.angle_rad[joint], whole.angle_rad[joint])
+        assert np.max(np.abs(rolled.angle_rad[joint][restart_samples] - measured[restart_samples])) < np.deg2rad(0.01)
+    whole_off = max(np.max(np.abs(whole.angle_rad[j][restart_samples] - m[restart_samples]))
+                    for j, m in trial.angle_rad.items())
+    assert whole_off > np.deg2rad(3.0)
