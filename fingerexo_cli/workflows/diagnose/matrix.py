@@ -25,7 +25,8 @@ from fingerexo_cli.model.effects import EffectInstance, family_of
 from fingerexo_cli.model.generate import exo_model_text
 from fingerexo_cli.workflows.diagnose.evaluate import residuals
 from fingerexo_cli.workflows.diagnose.identify import diagnose
-from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR, at_limits
+from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR
+from fingerexo_cli.workflows.diagnose.verify import verdict_label
 from fingerexo_cli.io.measured import MeasuredTrial
 from fingerexo_cli.workflows.diagnose.synth import synthesize
 
@@ -211,17 +212,11 @@ def run_matrix_case(model: mujoco.MjModel, exotendons: list[str], hidden: list[E
 
 
 def verdict(d) -> str:
-    """The report's verdict (:func:`fingerexo_cli.workflows.diagnose.run.verdict_of`) from a diagnosis: explained
-    when every channel's error on the judged trials (held-out ones, or the fitting ones where the held-out
-    trials do not exercise the gap) after the named effects is within EXPLAINED_FACTOR noise SDs and
-    each named effect was told from its runner-up (ambiguous where one was not) and none sits on a limit
-    of its range, none when the nominal model already is, partial otherwise."""
-    floor = EXPLAINED_FACTOR * d.noise_sd_rad
-    if max(d.judged_rms_before.values()) <= floor:
-        return "none"
-    if not (d.effects and max(d.judged_rms_after.values()) <= floor) or at_limits(d.effects):
-        return "partial"
-    return "explained" if d.distinguishable else "ambiguous"
+    """The report's verdict (:func:`.verify.verdict_label`, the rule of ``fingerexo diagnose``'s report)
+    from a diagnosis: each channel's error on the judged trials (held-out ones, or the fitting ones where
+    the held-out trials do not exercise the gap) before and after the named effects."""
+    return verdict_label(d.judged_rms_before, d.judged_rms_after, EXPLAINED_FACTOR * d.noise_sd_rad, d.effects,
+                         d.distinguishable)
 
 
 def passes(result: dict, noise_deg: float) -> bool:

@@ -37,6 +37,24 @@ def test_within_the_noise_floor_without_any_effect_is_none():
     assert out["verdict"] == "none" and "nothing to explain" in out["verdict_reason"]
 
 
+def test_a_nominal_model_within_the_floor_is_none_even_where_an_effect_was_named_in_report_and_matrix():
+    """One rule (:func:`.verify.verdict_label`) for the report and the matrix: nothing to explain is
+    ``none``, whatever the search named."""
+    from types import SimpleNamespace
+
+    from fingerexo_cli.workflows.diagnose.matrix import verdict
+
+    edge = EXPLAINED_FACTOR * NOISE
+    effects = [{"name": "joint_damping", "location": "mcp", "parameters": {"c_Nms": 1e-3, "exponent": 1.0}}]
+    cases = {"none": ({"mcp": 0.9 * edge}, {"mcp": 0.5 * edge}), "explained": ({"mcp": 3 * edge}, {"mcp": 0.5 * edge}),
+             "partial": ({"mcp": 3 * edge}, {"mcp": 1.2 * edge})}
+    for expected, (before, after) in cases.items():
+        report = _report(after, effects) | {"gap_per_channel_before": before}
+        d = SimpleNamespace(judged_rms_before=before, judged_rms_after=after, noise_sd_rad=NOISE, distinguishable=True,
+                            effects=[EffectInstance(e["name"], e["location"], e["parameters"]) for e in effects])
+        assert verdict_of(report)["verdict"] == verdict(d) == expected
+
+
 @pytest.mark.parametrize("effects", [[], [{"name": "joint_offset", "location": "pip"}]])
 def test_one_channel_above_the_floor_is_partial_whatever_was_named(effects):
     edge = EXPLAINED_FACTOR * NOISE
