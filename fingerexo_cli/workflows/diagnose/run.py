@@ -7,6 +7,9 @@ One staged pipeline, each stage a module that takes values and returns a typed o
     ``Diagnosis``) -> augment (:func:`fingerexo_cli.model.augment.write_augmented`: the MJCF) -> verify
     (:mod:`.verify`: ``Verified`` and the verdict)
 
+Locate replays the nominal model on the trials the search was judged on, which the search decides (the
+fitting trials where the held-out ones do not exercise the gap): it runs after the search, once.
+
 Outputs in ``out_dir``: ``report.json`` (``effect``: a list of ``{name, location, parameters}``, empty
 for none; ``gap_before``/``gap_after``: RMS over the held-out output channels, rad; ``candidates``:
 every one tried; plus ``where``, ``runner_up``, ``distinguishable``, ``uncertainty``, ``timing_s``),
@@ -33,7 +36,7 @@ from fingerexo_cli.workflows.diagnose.identify import Diagnosis, diagnose
 from fingerexo_cli.workflows.diagnose.selection import EXPLAINED_FACTOR
 from fingerexo_cli.workflows.diagnose.transmission import fit_transmission
 from fingerexo_cli.workflows.diagnose.verify import Verified, verdict_of, verify
-from fingerexo_cli.workflows.diagnose.where import UNEXERCISED, Located, locate, shared_outputs
+from fingerexo_cli.workflows.diagnose.where import UNEXERCISED, Located, locate
 
 __all__ = ["EXPLAINED_FACTOR", "exotendons_of", "run_diagnose", "verdict_of"]
 
@@ -105,10 +108,11 @@ def run_diagnose(model_path: Path, measured: list[Path], holdout: list[Path], ou
     held = [read_measured(p, model, exotendons) for p in holdout]
     with committed_folder(out_dir, "diagnose") as out_dir:
         _, known = listed_effects(model)          # a model augmented before: its listed effects are part of it
-        located: Located = locate(model, exotendons, known, fit, held, shared_outputs(fit + held))
         d: Diagnosis = diagnose(model, exotendons, fit, held, workers=workers, progress=progress, base=known)
-        if d.heldout_unexercised:             # the diagnosis was judged on the fitting trials: so is the verdict
-            located = locate(model, exotendons, known, fit, [], located.outputs, judged_on=UNEXERCISED)
+        # located on the trials the diagnosis was judged on: the fitting ones where the held-out ones
+        # do not exercise the gap
+        located: Located = (locate(model, exotendons, known, fit, [], d.outputs, judged_on=UNEXERCISED)
+                            if d.heldout_unexercised else locate(model, exotendons, known, fit, held, d.outputs))
         xml_path, yaml_path = write_augmented(model_path, model, exotendons, d.effects, out_dir)
         checked: Verified = verify(model, exotendons, known, d.effects, located)
         report = {
