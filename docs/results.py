@@ -134,6 +134,10 @@ JOBS: dict[str, Job] = {
         "block (b) on the default patient: the first 20 pairs of the library's screened effects at two locations",
         [f"{PY} benchmarks/bench_diagnose.py --blocks b --pairs 20 --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_pairs.json"]),
+    "diagnose_pairs_rest": Job(
+        "block (b) on the default patient: the other 21 pairs (from the 21st on)",
+        [f"{PY} benchmarks/bench_diagnose.py --blocks b --first-pair 20 --model models/finger_exo.xml "
+         f"--out {SCRATCH}/bench_diagnose_pairs_rest.json"]),
     "diagnose_clean": Job(
         "block (f): clean data on the default patient, noise of four colours, one trial per input (about 4 min)",
         [f"{PY} benchmarks/bench_diagnose.py --blocks f --model models/finger_exo.xml "
