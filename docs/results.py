@@ -223,7 +223,8 @@ def git(*args: str) -> str:
 
 def dirty_files() -> list[str]:
     """Tracked files changed and not committed, outside what this script writes."""
-    changed = [line[3:] for line in git("status", "--porcelain", "--untracked-files=no").splitlines()]
+    # each line "XY PATH"; git() strips the output, so the first line may have lost X's blank
+    changed = [line.split(maxsplit=1)[1] for line in git("status", "--porcelain", "--untracked-files=no").splitlines()]
     return [p for p in changed if not p.startswith("docs/results/") and p != "README.md"]
 
 

@@ -166,3 +166,11 @@ def test_every_typed_table_of_measurements_names_the_commit_it_was_measured_at()
             if not HEX.search(context):
                 untraced.append(f"{page.relative_to(ROOT)}:{i}")
     assert not untraced, f"typed tables that name no commit: {untraced}"
+
+
+def test_the_dirty_check_reads_every_changed_path_whole(monkeypatch):
+    """``git status --porcelain`` lines are "XY PATH"; the output stripped loses the first line's blank:
+    the first path must still be read whole, and the generated tables are not counted."""
+    results = results_module()
+    monkeypatch.setattr(results, "git", lambda *args: "M docs/results.py\n M docs/results/x.md\nM  README.md\n M a.py")
+    assert results.dirty_files() == ["docs/results.py", "a.py"]
