@@ -127,7 +127,7 @@ JOBS: dict[str, Job] = {
     "examples": Job(
         "the shipped examples on MyoSuite's models", [f"{PY} docs/examples_table.py"], render="markdown"),
     "diagnose_default": Job(
-        "the discrepancy workflow's base matrix on the default patient, its pose-path inputs (about 20 min)",
+        "the discrepancy workflow's base matrix on the default patient, its pose-path inputs (about 12 min on 2 cores)",
         [f"{PY} benchmarks/bench_diagnose.py --quick --model models/finger_exo.xml "
          f"--out {SCRATCH}/bench_diagnose_default.json"]),
     "diagnose_pairs": Job(
