@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 
 from dataclasses import astuple, dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -123,20 +124,31 @@ def _restored_per_step_values(m: mujoco.MjModel):
         m.dof_frictionloss[:] = dof_friction
 
 
-def restarts(plan: Plan, trial: MeasuredTrial, sim_t: np.ndarray, segment_s: float | None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Where and to what the replay restarts: the physics steps (every ``segment_s`` after the first
-    sample), the measured joints' qpos and dof addresses, and their angles (rad) and speeds (rad/s) at
-    those steps, from the measured angles smoothed (:data:`RESTART_WINDOW_S`) and mapped through the
-    plan's sensors."""
+class Restarts(NamedTuple):
+    """Where and to what a replay restarts (:func:`restarts`): the physics steps, the measured joints'
+    qpos and dof addresses, and their angles (rad) and speeds (rad/s) at those steps (a row per step)."""
+    steps: np.ndarray
+    qadr: np.ndarray
+    dofs: np.ndarray
+    angle_rad: np.ndarray
+    speed_rad_s: np.ndarray
+
+
+def restarts(plan: Plan, trial: MeasuredTrial, sim_t: np.ndarray, segment_s: float | None) -> Restarts:
+    """The replay's restarts every ``segment_s`` after the first sample (none where ``segment_s`` is None
+    or not shorter than the trial), from the measured angles smoothed (:data:`RESTART_WINDOW_S`) and
+    mapped through the plan's sensors."""
     m = plan.model
-    joints = [j for j in trial.angle_rad if j in set(named(m).joint_names)]
+    in_model = set(named(m).joint_names)
+    joints = [j for j in trial.angle_rad if j in in_model]
     qadr = np.array([named(m).qpos(j) for j in joints], dtype=int)
     dofs = np.array([named(m).dof(j) for j in joints], dtype=int)
-    dt_sample = float(np.median(np.diff(trial.time_s)))
     if not segment_s or segment_s >= trial.time_s[-1] - trial.time_s[0] or not joints:
-        return np.zeros(0, dtype=int), qadr, dofs, np.zeros((0, len(joints))), np.zeros((0, len(joints)))
-    samples = np.arange(int(round(segment_s / dt_sample)), len(trial.time_s), max(int(round(segment_s / dt_sample)), 1))
+        none = np.zeros((0, len(joints)))
+        return Restarts(np.zeros(0, dtype=int), qadr, dofs, none, none)
+    dt_sample = float(np.median(np.diff(trial.time_s)))
+    every = max(int(round(segment_s / dt_sample)), 1)
+    samples = np.arange(every, len(trial.time_s), every)
     steps = np.searchsorted(sim_t, trial.time_s[samples] - 1e-9)
     window = max(int(round(RESTART_WINDOW_S / dt_sample)) | 1, 5)
     angle = np.empty((len(samples), len(joints)))
@@ -145,7 +157,7 @@ def restarts(plan: Plan, trial: MeasuredTrial, sim_t: np.ndarray, segment_s: flo
         q = plan.sensors.from_sensor(j, trial.angle_rad[j])
         angle[:, i] = savgol_filter(q, window, 3)[samples]
         speed[:, i] = savgol_filter(q, window, 3, deriv=1, delta=dt_sample)[samples]
-    return steps, qadr, dofs, angle, speed
+    return Restarts(steps, qadr, dofs, angle, speed)
 
 
 def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: list[str] | None,
@@ -207,27 +219,22 @@ def _replay(plan: Plan, trial: MeasuredTrial, exotendons: list[str], outputs: li
 
 
 def _rolled_out(m: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray, qadr: np.ndarray,
-                dofs: np.ndarray, restart=None) -> tuple[np.ndarray, np.ndarray]:
-    """Angles and speeds at the start of every step, each segment between restarts (:func:`restarts`;
-    none: the whole trial) in one ``mujoco.rollout`` call."""
+                dofs: np.ndarray, restart: Restarts) -> tuple[np.ndarray, np.ndarray]:
+    """Angles and speeds at the start of every step, each segment between restarts (none: the whole
+    trial) in one ``mujoco.rollout`` call."""
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.zeros(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, data, state, spec)
+    states = np.empty((len(ctrl), mujoco.mj_stateSize(m, spec)))
+    mujoco.mj_getState(m, data, states[0], spec)
     q_at = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
     v_at = q_at + m.nq
-    steps, r_qadr, r_dofs, angle, speed = restart if restart is not None else (np.zeros(0, dtype=int),) + (None,) * 4
-    bounds = [0, *steps.tolist(), len(ctrl) - 1]
-    parts = [state[None].copy()]
+    bounds = [0, *restart.steps.tolist(), len(ctrl) - 1]
     for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
-        if i > 0:
-            state = parts[-1][-1].copy()
-            state[q_at + r_qadr] = angle[i - 1]
-            state[v_at + r_dofs] = speed[i - 1]
-            parts[-1] = np.vstack([parts[-1][:-1], state[None]])
+        if i > 0:                 # the state the last segment reached, its measured joints set to the data
+            states[a, q_at + restart.qadr] = restart.angle_rad[i - 1]
+            states[a, v_at + restart.dofs] = restart.speed_rad_s[i - 1]
         if b > a:
-            states, _ = rollout.rollout(m, data, state[None], ctrl[None, a:b])
-            parts.append(states[0])
-    states = np.vstack(parts)
+            segment, _ = rollout.rollout(m, data, states[a][None], ctrl[None, a:b])
+            states[a + 1:b + 1] = segment[0]
     return states[:, q_at + qadr], states[:, v_at + dofs]
 
 
@@ -244,7 +251,7 @@ def _scalar_passive_terms(plan: Plan) -> tuple[list[tuple], list[tuple]] | None:
 
 def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndarray, qadr: np.ndarray,
              dofs: np.ndarray, tendon: np.ndarray, friction_tendons: np.ndarray, friction_cols: np.ndarray,
-             rub: CableLosses, restart=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             rub: CableLosses, restart: Restarts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The replay step by step, for the plans whose effects act on the state each step. Passive moments of
     the angles are set before the step (the acceleration stage reads them); a friction level (Stribeck,
     tendon), from the step's velocities after it, for the constraints the next step makes (its
@@ -252,11 +259,10 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
     state's speeds between the velocity stage (whose passive force reads the last step's value) and the
     integration, splits the step (``mj_step1``, set, ``mj_step2``). The loop does per step only what
     changes (the numbers of :meth:`Plan.add_passive_moments` and :meth:`CableLosses.friction_N`, in fewer
-    calls). ``restart``: :func:`restarts`' steps and states, set before those steps."""
+    calls). ``restart``: the measured joints' states set before those steps (:func:`restarts`)."""
     m = plan.model
     n_steps = len(ctrl)
-    steps, r_qadr, r_dofs, r_angle, r_speed = restart if restart is not None else (np.zeros(0, dtype=int),) + (None,) * 4
-    restart_at = {int(k): i for i, k in enumerate(steps)}
+    restart_at = {int(k): i for i, k in enumerate(restart.steps)}
     pd_dof, pd_base, pd_c, pd_exponent = plan.power_damping_arrays()
     pd_n = pd_exponent - 1.0
     has_nl, has_pd, has_friction = plan.has_passive_moments, pd_dof.size > 0, friction_cols.size > 0
@@ -276,8 +282,8 @@ def _stepped(plan: Plan, data: mujoco.MjData, ctrl: np.ndarray, tension: np.ndar
     friction_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
     for k in range(n_steps):
         if k in restart_at:
-            qpos[r_qadr] = r_angle[restart_at[k]]
-            qvel[r_dofs] = r_speed[restart_at[k]]
+            qpos[restart.qadr] = restart.angle_rad[restart_at[k]]
+            qvel[restart.dofs] = restart.speed_rad_s[restart_at[k]]
         qpos_at[k] = qpos
         qvel_at[k] = qvel
         if split:
